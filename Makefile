@@ -1,0 +1,43 @@
+# HIVE-torch. `make demo` runs the main job on a small default; `make test` runs the tests.
+PY := .venv/bin/python
+STAMP := .venv/.installed
+
+.PHONY: setup test test-slow bench bench-table render demo clean
+
+setup: $(STAMP)
+
+# torch is pinned and installed first: the CPU build of 2.13.0 lies on this machine's disk,
+# and letting another package pull an unpinned torch would download a multi-GB CUDA build.
+$(STAMP): pyproject.toml
+	python3 -m venv .venv
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e .
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -m slow
+
+# Benchmarks with timing on (pytest-benchmark), step and LiDAR alone.
+bench: $(STAMP)
+	$(PY) -m pytest tests/test_bench.py --benchmark-enable --benchmark-only -m "not slow"
+
+# The README's throughput tables (compiled step; each line compiles once, cached after).
+bench-table: $(STAMP)
+	$(PY) scripts/bench_table.py --out results/bench_table.md
+
+render: $(STAMP)
+	$(PY) hive.py render --seed 0 --out results/world.png --rays
+
+# The main job on a small default: a rendered level and a short throughput run.
+demo: $(STAMP)
+	$(PY) hive.py render --seed 0 --out results/world.png --rays
+	$(PY) hive.py render --seed 0 --steps 100 --out results/world_after_100_steps.png
+	$(PY) hive.py bench --worlds 1024 --ants 5 --steps 50
+	@echo "demo: drawings in results/world.png and results/world_after_100_steps.png"
+
+clean:
+	rm -rf .venv .pytest_cache .benchmarks

@@ -1,0 +1,156 @@
+"""HIVE-torch: the one command-line entry point.
+
+Examples:
+    python hive.py render --seed 3 --out world.png --rays
+    python hive.py bench --worlds 4096 --ants 5 --steps 200
+    python hive.py bench --worlds 256 --ants 8 --steps 50 --no-compile --json
+    python hive.py render --seed 7 --out tri.png --sim.cube-sides 3 --sim.max-barriers 0
+
+Every flag comes from a typed dataclass below (or `sim.config.SimConfig`, under `--sim.*`);
+`python hive.py CMD --help` lists them with their documentation.
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import sys
+import time
+from dataclasses import dataclass, field
+
+import torch
+import tyro
+
+from sim.config import ConfigError, SimConfig
+
+
+def _sim_config(base: SimConfig, ants: int | None, seed: int | None = None) -> SimConfig:
+    changes = {}
+    if ants is not None:
+        changes["num_ants"] = ants
+    if seed is not None:
+        changes["seed"] = seed
+    return base.replace(**changes) if changes else base
+
+
+@dataclass
+class Render:
+    """Draw one world top-down to a PNG: border, barriers, cubes, MacGuffin, goal, ants."""
+
+    out: str = "world.png"
+    """PNG file to write."""
+    seed: int = 0
+    """Level seed."""
+    world: int = 0
+    """World id within that seed (each id is a different level)."""
+    ants: int | None = None
+    """Ants per world (default: the config's)."""
+    rays: bool = False
+    """Also draw the LiDAR rays, coloured by what they hit."""
+    steps: int = 0
+    """Step the world this many times with random actions first (to see physics at work)."""
+    sim: SimConfig = field(default_factory=SimConfig)
+    """World configuration."""
+
+
+@dataclass
+class Bench:
+    """Step the full world (physics, LiDAR, observations, rewards, auto-resets) with random
+    actions and report env-steps/s and ant-steps/s."""
+
+    worlds: int = 4096
+    """B, worlds stepped together."""
+    ants: int | None = None
+    """A, ants per world (default: the config's, 5)."""
+    steps: int = 100
+    """Timed steps (after the warm-up)."""
+    warmup: int = 5
+    """Untimed steps first (they include the compilation)."""
+    device: str = "cpu"
+    """Torch device: cpu, cuda, cuda:1, ..."""
+    compile: bool = True
+    """Compile the step with torch.compile (about a minute on 2 CPU cores, cached after)."""
+    json: bool = False
+    """Print one JSON object instead of text."""
+    sim: SimConfig = field(default_factory=SimConfig)
+    """World configuration."""
+
+
+def run_render(args: Render) -> None:
+    from sim.render import save_world_png
+    from sim.world import Sim
+
+    cfg = _sim_config(args.sim, args.ants, args.seed)
+    sim = Sim(cfg, 1, world_offset=args.world)
+    gen = torch.Generator().manual_seed(args.seed)
+    for _ in range(args.steps):
+        sim.step(torch.rand(1, cfg.num_ants, 3, generator=gen) * 2 - 1)
+    save_world_png(cfg, sim.state, args.out, rays=args.rays,
+                   title=f"seed {args.seed}, world {args.world}, step {args.steps}")
+    print(f"wrote {args.out}")
+
+
+def run_bench(args: Bench) -> dict:
+    from sim.world import Sim
+
+    cfg = _sim_config(args.sim, args.ants)
+    if args.worlds < 1 or args.steps < 1 or args.warmup < 0:
+        raise ConfigError(f"--worlds ({args.worlds}) and --steps ({args.steps}) must be >= 1 and --warmup ({args.warmup}) >= 0.")
+    device = torch.device(args.device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"--device {args.device} was asked for, but this machine has no CUDA device; use --device cpu.")
+    B, A = args.worlds, cfg.num_ants
+    t0 = time.perf_counter()
+    sim = Sim(cfg, B, device=device, compile=args.compile)
+    gen = torch.Generator(device=device).manual_seed(0)
+    actions = [torch.rand(B, A, 3, device=device, generator=gen) * 2 - 1 for _ in range(8)]
+
+    def sync():
+        if device.type == "cuda":
+            torch.cuda.synchronize(device)
+
+    for i in range(max(args.warmup, 1)):
+        sim.step(actions[i % 8])
+    sync()
+    warm_s = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    for i in range(args.steps):
+        sim.step(actions[i % 8])
+    sync()
+    dt = time.perf_counter() - t1
+    result = {
+        "worlds": B, "ants": A, "steps": args.steps, "device": str(device), "compile": args.compile,
+        "polygons": cfg.num_polygons, "lidar_rays": cfg.lidar_rays,
+        "env_steps_per_s": B * args.steps / dt, "agent_steps_per_s": B * A * args.steps / dt,
+        "ms_per_step": 1000 * dt / args.steps, "setup_and_warmup_s": warm_s,
+        "threads": torch.get_num_threads(),
+        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"{B} worlds x {A} ants, {cfg.num_cubes} cubes, {cfg.max_barriers} barrier slots, {args.device}, "
+              f"compile={args.compile}: {result['ms_per_step']:.2f} ms/step, "
+              f"{result['env_steps_per_s']:,.0f} env-steps/s, {result['agent_steps_per_s']:,.0f} ant-steps/s "
+              f"(setup + warm-up {warm_s:.1f} s, peak memory {result['peak_rss_mib']:,.0f} MiB)")
+    return result
+
+
+COMMANDS = {"render": (Render, run_render), "bench": (Bench, run_bench)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = tyro.extras.subcommand_cli_from_dict({k: v[0] for k, v in COMMANDS.items()}, args=argv,
+                                                    description=__doc__)
+        for cls, fn in COMMANDS.values():
+            if isinstance(args, cls):
+                fn(args)
+        return 0
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

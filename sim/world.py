@@ -1,0 +1,192 @@
+"""`Sim`: B worlds stepped together, with auto-reset by masks and an optional compiled step.
+
+`step(cfg, state, action)` is a pure function: physics, reward, termination, reset of the
+worlds whose episode ended (a `where` with their next level, never a branch) and the new
+observation, with no host sync. `Sim` holds the state, compiles the step if asked, and
+refreshes the next-episode levels every `cfg.level_refresh_every` steps (a host-side
+counter, not a data-dependent branch).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+from torch import Tensor
+
+from sim import levels, observe, physics
+from sim.config import ConfigError, SimConfig
+from sim.state import State, flatten, state_from_level, unflatten
+
+# torch.compile runs with inductor's default options. PERF_NOTES.md's prototype gained 2x
+# from raised realize thresholds; here they were measured slower on the LiDAR (34 vs 23 ms at
+# 4096 worlds) and made the contact solver's compile run for many minutes.
+
+
+class StepOutput(NamedTuple):
+    """What one env step returns. Metrics of ended episodes are valid where `done`."""
+
+    obs: Tensor  # (B, A, D) first observation of the new episode where done
+    reward: Tensor  # (B,)
+    terminated: Tensor  # (B,) bool, the MacGuffin reached the goal
+    truncated: Tensor  # (B,) bool, time-out without success
+    done: Tensor  # (B,) bool, terminated | truncated
+    final_progress: Tensor  # (B,) 1 - d_T / d_0 of the episode that just ended
+    episode_length: Tensor  # (B,) int64, steps of the episode that just ended
+
+
+def clean_action(action: Tensor) -> Tensor:
+    """Non-finite actions become 0 (NaN) or the bound (+-inf); everything is clipped to [-1, 1]."""
+    return torch.nan_to_num(action, nan=0.0, posinf=1.0, neginf=-1.0).clamp(-1.0, 1.0)
+
+
+def finish_step(cfg: SimConfig, st: State) -> tuple[State, StepOutput]:
+    """After the physics: reward, episode ends, reset of ended worlds (by mask), observation."""
+    dist = observe.macguffin_distance(st)
+    speed = torch.linalg.vector_norm(st.poly_vel[:, 0], dim=0)
+    success = observe.goal_reached(cfg, st)
+    reward = observe.reward(cfg, st.prev_dist, dist, st.level.start_dist, speed, success)
+    count = st.step_count + 1
+    time_out = count >= cfg.max_steps
+    done = success | time_out
+    progress = 1 - dist / st.level.start_dist.clamp_min(1e-6)
+
+    st = st.replace(prev_dist=dist, step_count=count)
+    fresh = state_from_level(st.next_level, st.world_id)
+    st = where_state(done, fresh, st)
+    obs = observe.observe(cfg, st, physics.polygon_geometry(st))
+    return st, StepOutput(obs, reward, success, time_out & ~success, done, progress, count)
+
+
+def step(cfg: SimConfig, st: State, action: Tensor, iterations: int = 2) -> tuple[State, StepOutput]:
+    """One env step of all worlds: physics, then `finish_step`.
+
+    Args:
+        action: (forward, strafe, turn) per ant. Shape: (3, A, B).
+    """
+    st = physics.physics_step(cfg, st, clean_action(action), iterations)
+    return finish_step(cfg, st)
+
+
+def where_state(mask: Tensor, a: State, b: State) -> State:
+    """Per-world select of every field: `a` where mask (B,) is true, else `b`."""
+    flat = [torch.where(mask, x, y) for x, y in zip(flatten(a), flatten(b))]
+    return unflatten(State, flat)[0]
+
+
+# Flat-tensor wrappers: torch.compile sees lists of tensors in and out, nothing else.
+def _flat_begin(cfg: SimConfig, flat: list[Tensor], action: Tensor):
+    st, _ = unflatten(State, flat)
+    force, torque = physics.drive(cfg, st, clean_action(action))
+    return force, torque
+
+
+def _flat_substep(cfg: SimConfig, iterations: int, flat: list[Tensor], force: Tensor, torque: Tensor):
+    st, _ = unflatten(State, flat)
+    return flatten(physics.substep(cfg, st, force, torque, iterations))
+
+
+def _flat_finish(cfg: SimConfig, flat: list[Tensor]):
+    st, _ = unflatten(State, flat)
+    st, out = finish_step(cfg, physics.end_of_step(cfg, st))
+    return flatten(st), tuple(out)
+
+
+class Sim:
+    """B worlds of one `SimConfig` on one device.
+
+    Args:
+        cfg: the world's configuration.
+        num_worlds: B.
+        device: where every tensor lives ("cpu", "cuda", ...).
+        world_offset: id of the first world; world b draws levels as world `world_offset + b`
+            (so one world alone can replay any world of a batch).
+        compile: run the step through `torch.compile` (fast, ~1 minute to compile on 2 CPU
+            cores); the eager path gives identical results up to float rounding.
+        solver_iterations: Jacobi iterations of the contact solver per substep.
+    """
+
+    def __init__(self, cfg: SimConfig, num_worlds: int, device: str | torch.device = "cpu", world_offset: int = 0,
+                 compile: bool = False, solver_iterations: int = 1):
+        if not isinstance(num_worlds, int) or num_worlds < 1:
+            raise ConfigError(f"num_worlds = {num_worlds!r} is invalid: it must be an integer >= 1.")
+        if not isinstance(solver_iterations, int) or not 1 <= solver_iterations <= 16:
+            raise ConfigError(f"solver_iterations = {solver_iterations!r} is invalid: it must be an integer in 1..16.")
+        self.cfg = cfg
+        self.num_worlds = num_worlds
+        self.device = torch.device(device)
+        self.world_id = torch.arange(num_worlds, device=self.device, dtype=torch.int64) + world_offset
+        self.iterations = solver_iterations
+        # The step runs as three pieces (drive, one substep called `substeps` times, finish), so
+        # compiling costs one substep's graph, not an unrolled step's.
+        self._begin, self._substep, self._finish = _flat_begin, _flat_substep, _flat_finish
+        if compile:
+            self._begin = torch.compile(_flat_begin, dynamic=False)
+            self._substep = torch.compile(_flat_substep, dynamic=False)
+            self._finish = torch.compile(_flat_finish, dynamic=False)
+        self.reset()
+
+    @torch.no_grad()
+    def reset(self) -> Tensor:
+        """Start every world at episode 0 of its level sequence. Returns obs (B, A, D)."""
+        episode = torch.zeros_like(self.world_id)
+        self.state = state_from_level(levels.generate(self.cfg, self.world_id, episode), self.world_id)
+        self._refresh_next_levels()
+        self.obs = observe.observe(self.cfg, self.state, physics.polygon_geometry(self.state))
+        return self.obs
+
+    def _refresh_next_levels(self) -> None:
+        nxt = levels.generate(self.cfg, self.world_id, self.state.level.episode + 1)
+        self.state = self.state.replace(next_level=nxt)
+        self._since_refresh = 0
+
+    @torch.no_grad()
+    def step(self, action: Tensor) -> StepOutput:
+        """Advance every world one step.
+
+        Args:
+            action: (forward, strafe, turn) per ant in [-1, 1]. Shape: (B, A, 3).
+        """
+        B, A = self.num_worlds, self.cfg.num_ants
+        if tuple(action.shape) != (B, A, 3):
+            raise ValueError(f"action has shape {tuple(action.shape)}; expected (worlds, ants, 3) = ({B}, {A}, 3).")
+        flat = flatten(self.state)
+        force, torque = self._begin(self.cfg, flat, action.to(self.device, torch.float32).permute(2, 1, 0))
+        for i in range(self.cfg.substeps):  # a fixed count of substeps
+            flat = self._substep(self.cfg, self.iterations, flat, force, torque)
+        flat, out = self._finish(self.cfg, flat)
+        self.state = unflatten(State, flat)[0]
+        self._since_refresh += 1
+        if self._since_refresh >= self.cfg.level_refresh_every:
+            self._refresh_next_levels()
+        out = StepOutput(*out)
+        self.obs = out.obs
+        return out
+
+    def set_state(self, st: State) -> Tensor:
+        """Replace the whole state (e.g. a hand-made `sim.scene.make_scene`). Returns obs (B, A, D)."""
+        if st.num_worlds != self.num_worlds:
+            raise ValueError(f"the state holds {st.num_worlds} worlds but this Sim steps {self.num_worlds}.")
+        self.state = st
+        self.obs = observe.observe(self.cfg, self.state, physics.polygon_geometry(self.state))
+        return self.obs
+
+    def set_active(self, mask: Tensor) -> None:
+        """Set which ants take part for the rest of the current episode. An ant that joins
+        appears where it last stood (contacts push it clear of anything that moved there since).
+        Later episodes take their team from their level (all ants, or `cfg.min_active_ants`).
+
+        Args:
+            mask: Shape: (B, A), bool.
+        """
+        B, A = self.num_worlds, self.cfg.num_ants
+        if tuple(mask.shape) != (B, A) or mask.dtype != torch.bool:
+            raise ValueError(f"mask must be a bool tensor of shape ({B}, {A}); got {mask.dtype} {tuple(mask.shape)}.")
+        m = mask.to(self.device).T.contiguous()  # (A, B)
+        self.state = self.state.replace(ant_active=m)
+        self.obs = observe.observe(self.cfg, self.state, physics.polygon_geometry(self.state))
+
+    @property
+    def active(self) -> Tensor:
+        """The active-ant mask. Shape: (B, A), bool."""
+        return self.state.ant_active.T

@@ -1,0 +1,38 @@
+"""pytest-benchmark: the full step and LiDAR alone (eager, small batch, so the suite stays fast).
+
+Timing is off in the default run (`--benchmark-disable`: each body runs once and its
+assertions still hold); `make bench` turns it on. Compare figures within one run only.
+"""
+
+import torch
+
+from sim import lidar, physics
+from sim.config import SimConfig
+from sim.world import Sim
+
+CFG = SimConfig()
+B = 64
+
+
+def test_bench_step(benchmark):
+    sim = Sim(CFG, B)
+    a = torch.rand(B, CFG.num_ants, 3) * 2 - 1
+    out = benchmark(sim.step, a)
+    assert out.obs.shape == (B, CFG.num_ants, CFG.obs_dim) and torch.isfinite(out.obs).all()
+
+
+def test_bench_lidar(benchmark):
+    sim = Sim(CFG, B)
+    st = sim.state
+    g = physics.polygon_geometry(st)
+    dist, cls = benchmark(lidar.lidar, CFG, st, g)
+    # Every ray hits at least the border, never farther than the arena's diagonal.
+    assert torch.isfinite(dist).all() and dist.max() <= 2 * CFG.arena_half * 2**0.5 + 1e-3
+    assert dist.shape == (CFG.num_ants, CFG.lidar_rays, B)
+
+
+def test_bench_physics_only(benchmark):
+    sim = Sim(CFG, B)
+    a = (torch.rand(B, CFG.num_ants, 3) * 2 - 1).permute(2, 1, 0)
+    st = benchmark(physics.physics_step, CFG, sim.state, a)
+    assert torch.isfinite(st.poly_pos).all()

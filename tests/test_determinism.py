@@ -1,0 +1,66 @@
+"""Same seed -> same trajectory; a batch equals each world alone; inactive ants change nothing."""
+
+import torch
+
+from sim.config import SimConfig
+from sim.world import Sim
+
+CFG = SimConfig(max_steps=12, level_refresh_every=5)  # short episodes: resets happen inside the runs
+
+
+def actions(B, A, T, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return torch.rand(T, B, A, 3, generator=g) * 2 - 1
+
+
+def test_same_seed_same_trajectory_other_seed_differs():
+    acts = actions(3, CFG.num_ants, 20)
+    runs = []
+    for cfg in (CFG, CFG, CFG.replace(seed=7)):
+        sim = Sim(cfg, 3)
+        traj = [sim.step(a).obs for a in acts]
+        runs.append(torch.stack(traj))
+    assert torch.equal(runs[0], runs[1])
+    assert not torch.allclose(runs[0], runs[2])
+
+
+def test_batch_equals_each_world_alone():
+    B, T = 4, 20
+    acts = actions(B, CFG.num_ants, T)
+    batch = Sim(CFG, B)
+    alone = [Sim(CFG, 1, world_offset=b) for b in range(B)]
+    for t in range(T):
+        out = batch.step(acts[t])
+        for b, sim in enumerate(alone):
+            o = sim.step(acts[t, b:b + 1])
+            torch.testing.assert_close(o.obs, out.obs[b:b + 1], atol=1e-5, rtol=0)
+            torch.testing.assert_close(o.reward, out.reward[b:b + 1], atol=1e-6, rtol=0)
+            assert torch.equal(o.done, out.done[b:b + 1])
+    assert batch.state.level.episode.min() >= 1  # the run crossed episode boundaries
+
+
+def test_masked_out_ant_changes_nothing_for_the_others():
+    cfg = SimConfig(max_steps=1000)
+    B, A, T = 6, cfg.num_ants, 25
+    acts = actions(B, A, T, seed=1)
+    mask = torch.ones(B, A, dtype=torch.bool)
+    mask[:, 2] = False
+    s1, s2 = Sim(cfg, B), Sim(cfg, B)
+    s1.set_active(mask)
+    # In the second run the inactive ant sits on top of ant 0 and acts differently.
+    st = s2.state
+    pos = st.ant_pos.clone()
+    pos[:, 2] = pos[:, 0] + 0.1
+    s2.set_state(st.replace(ant_pos=pos))
+    s2.set_active(mask)
+    keep = [0, 1, 3, 4]
+    for t in range(T):
+        a2 = acts[t].clone()
+        a2[:, 2] = -a2[:, 2]
+        o1, o2 = s1.step(acts[t]), s2.step(a2)
+        assert torch.equal(o1.obs[:, keep], o2.obs[:, keep])  # includes every LiDAR ray
+        assert torch.equal(o1.obs[:, 2], torch.zeros_like(o1.obs[:, 2]))
+        assert torch.equal(s1.state.poly_pos, s2.state.poly_pos)
+        assert torch.equal(o1.reward, o2.reward)
+    # The inactive ant stayed where it was put.
+    assert torch.equal(s2.state.ant_pos[:, 2], pos[:, 2])

@@ -1,0 +1,116 @@
+"""Level generation: every placement rule of REFERENCE.md, over many seeds; determinism."""
+
+import torch
+
+from sim import geometry, levels, physics
+from sim.config import SimConfig
+from sim.state import state_from_level
+
+CFG = SimConfig()
+B = 1024
+
+
+def make(cfg=CFG, episode=0, seed_worlds=B):
+    world = torch.arange(seed_worlds)
+    return levels.generate(cfg, world, torch.full((seed_worlds,), episode, dtype=torch.int64))
+
+
+def test_macguffin_and_goal_by_opposite_walls():
+    lv = make()
+    L = CFG.arena_half
+    mg, goal = lv.poly_pos[:, 0], lv.goal_pos  # (2, B)
+    # Distance of each to its nearest wall, and which wall that is.
+    def wall(p):
+        d = torch.stack([p[0] + L, L - p[0], p[1] + L, L - p[1]])  # left, right, bottom, top
+        return d.min(0)
+    dm, wm = wall(mg)
+    dg, wg = wall(goal)
+    assert torch.all((dm >= CFG.start_wall_min - 1e-4) & (dm <= CFG.start_wall_max + 1e-4))
+    assert torch.all((dg >= CFG.start_wall_min - 1e-4) & (dg <= CFG.start_wall_max + 1e-4))
+    assert torch.all(wm ^ 1 == wg)  # 0<->1 and 2<->3: opposite walls
+    assert torch.all(lv.start_dist >= 2 * L - 2 * CFG.start_wall_max - 1e-4)
+    assert len(set(wm.tolist())) == 4  # all four walls are used
+
+
+def test_barrier_rules():
+    for episode in range(3):
+        lv = make(episode=episode)
+        K0 = 1 + CFG.num_cubes
+        act = lv.poly_active[K0:]  # (M, B)
+        half = lv.poly_local[:, K0:, 2]  # vertex 2 of a box is (+w, +h): (2, M, B)
+        pos = lv.poly_pos[:, K0:]
+        assert torch.all(lv.poly_inv_mass[K0:] == 0)
+        # thickness and length
+        thin, long_ = half.min(0).values * 2, half.max(0).values * 2
+        assert torch.allclose(thin[act], torch.tensor(CFG.barrier_thickness))
+        assert torch.all((long_[act] >= CFG.barrier_length_min - 1e-4) & (long_[act] <= CFG.barrier_length_max + 1e-4))
+        mg_half = torch.full((2, 1, 1), CFG.macguffin_size / 2)
+        g_half = torch.full((2, 1, 1), CFG.goal_size / 2)
+        gap_mg = geometry.aabb_gap(pos, half, lv.poly_pos[:, :1], mg_half)
+        gap_goal = geometry.aabb_gap(pos, half, lv.goal_pos[:, None], g_half)
+        assert torch.all(gap_mg[act] >= CFG.barrier_clear_macguffin - 1e-4)
+        assert torch.all(gap_goal[act] >= CFG.barrier_clear_goal - 1e-4)
+        M = act.shape[0]
+        for i in range(M):
+            for j in range(i + 1, M):
+                both = act[i] & act[j]
+                gap = geometry.aabb_gap(pos[:, i], half[:, i], pos[:, j], half[:, j])
+                assert torch.all(gap[both] >= CFG.barrier_clear_barrier - 1e-4)
+        assert torch.all(pos.abs() + half <= CFG.arena_half + 1e-4)
+        # The count varies from 0 to 3 over the worlds.
+        counts = act.sum(0)
+        assert set(counts.tolist()) == {0, 1, 2, 3}
+
+
+def test_nothing_overlaps_at_spawn():
+    """Ants and cubes keep the spawn clearance from every body, the walls and each other."""
+    lv = make()
+    st = state_from_level(lv, torch.arange(B))
+    g = physics.polygon_geometry(st)
+    cs = physics.find_contacts(CFG, st, g)
+    for kind, c in cs.items():
+        assert torch.all(c.lam == 0), f"{kind} contacts at spawn"
+    L = CFG.arena_half
+    assert torch.all(st.ant_pos.abs() <= L - CFG.ant_radius)
+    # Ant-ant gaps, directly.
+    d = torch.linalg.vector_norm(st.ant_pos[:, :, None] - st.ant_pos[:, None], dim=0)  # (A, A, B)
+    off = ~torch.eye(CFG.num_ants, dtype=torch.bool)[..., None].expand_as(d)
+    assert torch.all(d[off] >= 2 * CFG.ant_radius + CFG.spawn_clearance - 1e-4)
+    # Cubes keep clear of the goal square (so the goal is never blocked at the start).
+    cubes = g.verts[:, 1:1 + CFG.num_cubes]  # (2, N, V, B)
+    gd = (cubes - lv.goal_pos[:, None, None]).abs()
+    inside_goal = (gd[0] < CFG.goal_size / 2) & (gd[1] < CFG.goal_size / 2)
+    assert not inside_goal.any()
+
+
+def test_cube_sizes_and_masses():
+    lv = make()
+    half = lv.poly_local[:, 1:1 + CFG.num_cubes, 2]  # (2, N, B)
+    side = 2 * half
+    assert torch.all(side >= CFG.cube_base * CFG.cube_scale_min - 1e-4)
+    assert torch.all(side <= CFG.cube_base * CFG.cube_scale_max + 1e-4)
+    assert torch.allclose(lv.poly_inv_mass[1:1 + CFG.num_cubes], torch.tensor(1 / CFG.cube_mass))
+    assert torch.allclose(lv.poly_inv_mass[0], torch.tensor(1 / CFG.macguffin_mass))
+
+
+def test_same_ids_same_level_and_batch_independent():
+    a = make()
+    b = levels.generate(CFG, torch.arange(B)[100:101], torch.zeros(1, dtype=torch.int64))
+    for name, x in vars(a).items():
+        assert torch.equal(x[..., 100:101], getattr(b, name)), name
+    c = make(episode=1)
+    assert not torch.equal(a.poly_pos, c.poly_pos)
+    d = levels.generate(CFG.replace(seed=1), torch.arange(B), torch.zeros(B, dtype=torch.int64))
+    assert not torch.equal(a.poly_pos, d.poly_pos)
+
+
+def test_polygon_cubes_are_regular_and_convex():
+    cfg = CFG.replace(cube_sides=3)
+    lv = make(cfg, seed_worlds=64)
+    st = state_from_level(lv, torch.arange(64))
+    g = physics.polygon_geometry(st)
+    # Every real vertex of a triangle lies on (or inside) all of its own edge planes.
+    inside = g.offset[:, None] - (g.normal[0][:, None] * g.verts[0][:, :, None] + g.normal[1][:, None] * g.verts[1][:, :, None])
+    assert torch.all(inside > -1e-4)
+    assert torch.all(lv.poly_vertex_weight[1:1 + cfg.num_cubes].sum(1) == 3)
+    assert torch.all(lv.poly_vertex_weight[0].sum(0) == 4)

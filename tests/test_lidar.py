@@ -1,0 +1,77 @@
+"""LiDAR against hand-computed depths: a rotated box, a disc, the border, a miss."""
+
+import math
+
+import pytest
+import torch
+
+from sim import lidar, physics
+from sim.config import SimConfig
+from sim.observe import lidar_slices, observe
+from sim.scene import make_scene
+
+CFG = SimConfig(num_cubes=1, max_barriers=1, lidar_rays=8)  # rays every 45 degrees
+
+
+def cast(st, cfg=CFG):
+    return lidar.lidar(cfg, st, physics.polygon_geometry(st))
+
+
+def test_ray_to_rotated_box():
+    # A 2 x 2 box at (5, 0) turned 45 degrees: its near corner sits at x = 5 - sqrt(2).
+    st = make_scene(CFG, ants=[(0.0, 0.0, 0.0)], boxes={1: (5.0, 0.0, math.pi / 4, 2.0, 2.0)})
+    dist, cls = cast(st)
+    assert dist[0, 0, 0].item() == pytest.approx(5 - math.sqrt(2), abs=1e-5)
+    assert cls[0, 0, 0].item() == lidar.CUBE
+
+
+def test_ray_to_box_face_at_an_angle():
+    # The ant faces +x, so ray 1 points at 45 degrees: it meets the box's face y = 3 - 1 = 2
+    # (a 10 x 2 box centred at (3, 3)) at x = 2, y = 2, i.e. distance 2 sqrt(2).
+    st = make_scene(CFG, ants=[(0.0, 0.0, 0.0)], boxes={0: (3.0, 3.0, 0.0, 10.0, 2.0)})
+    dist, cls = cast(st)
+    assert dist[0, 1, 0].item() == pytest.approx(2 * math.sqrt(2), abs=1e-5)
+    assert cls[0, 1, 0].item() == lidar.MACGUFFIN
+
+
+def test_ray_to_disc_and_heading_rotates_rays():
+    # Ant 0 at the origin facing +y (pi/2); ant 1 at (0, 4): ray 0 hits it at 4 - 0.5.
+    st = make_scene(CFG, ants=[(0.0, 0.0, math.pi / 2), (0.0, 4.0, 0.0)], boxes={})
+    dist, cls = cast(st)
+    assert dist[0, 0, 0].item() == pytest.approx(3.5, abs=1e-5)
+    assert cls[0, 0, 0].item() == lidar.ANT
+    # Ray 2 of ant 0 points at pi/2 + pi/2 = -x: the border at x = -20, 20 units away.
+    assert dist[0, 2, 0].item() == pytest.approx(20.0, abs=1e-4)
+    assert cls[0, 2, 0].item() == lidar.BORDER
+
+
+def test_ray_grazing_a_disc_off_axis():
+    # A disc at (4, 0.3): the ray along +x meets it at 4 - sqrt(0.25 - 0.09) = 3.6.
+    st = make_scene(CFG, ants=[(0.0, 0.0, 0.0), (4.0, 0.3, 0.0)], boxes={})
+    dist, _ = cast(st)
+    assert dist[0, 0, 0].item() == pytest.approx(3.6, abs=1e-5)
+
+
+def test_miss_reads_one_and_class_none():
+    # Alone in the middle: every ray's border hit is 20+ units away, beyond the range of 10.
+    st = make_scene(CFG, ants=[(0.0, 0.0, 0.3)], boxes={})
+    obs = observe(CFG, st, physics.polygon_geometry(st))
+    depth, cls = lidar_slices(CFG)
+    assert torch.all(obs[0, 0, depth] == 1.0)
+    assert torch.all(obs[0, 0, cls] == 0.0)
+
+
+def test_box_behind_another_is_hidden_and_inactive_ant_is_invisible():
+    st = make_scene(CFG, ants=[(0.0, 0.0, 0.0), (2.0, 0.0, 0.0)], boxes={0: (5.0, 0.0, 0.0, 2.0, 2.0),
+                                                                         1: (8.0, 0.0, 0.0, 2.0, 2.0)})
+    dist, cls = cast(st)
+    assert dist[0, 0, 0].item() == pytest.approx(1.5, abs=1e-5) and cls[0, 0, 0].item() == lidar.ANT
+    st = st.replace(ant_active=st.ant_active & (torch.arange(CFG.num_ants) != 1)[:, None])
+    dist, cls = cast(st)
+    assert dist[0, 0, 0].item() == pytest.approx(4.0, abs=1e-5) and cls[0, 0, 0].item() == lidar.MACGUFFIN
+
+
+def test_ray_starting_inside_a_body_reads_zero():
+    st = make_scene(CFG, ants=[(0.0, 0.0, 0.0)], boxes={1: (0.0, 0.0, 0.0, 2.0, 2.0)})
+    dist, cls = cast(st)
+    assert torch.all(dist[0, :, 0] == 0) and torch.all(cls[0, :, 0] == lidar.CUBE)

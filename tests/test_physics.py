@@ -1,0 +1,176 @@
+"""Physics invariants and hand-computed behaviour."""
+
+import math
+
+import pytest
+import torch
+
+from sim import physics
+from sim.config import SimConfig
+from sim.scene import make_scene
+from sim.world import Sim
+
+# After every step, no body overlaps a static one (barrier or border) by more than this.
+STATIC_OVERLAP_TOL = 0.05
+
+
+def static_overlap(cfg: SimConfig, sim: Sim) -> float:
+    """Deepest penetration of any body into a barrier or the border."""
+    st = sim.state
+    cs = physics.find_contacts(cfg, st, physics.polygon_geometry(st))
+    static = st.level.poly_inv_mass == 0  # (K, B)
+    ap = cs["ant_poly"].depth * static[None]
+    pp = cs["poly_poly"].depth * static[None, :, None]  # vertex of a dynamic body inside a static one
+    pp = pp * (st.level.poly_inv_mass[:, None, None] > 0)
+    pb = cs["poly_border"].depth * (st.level.poly_inv_mass[None, :, None] > 0)
+    ants_out = (st.ant_pos.abs() - (cfg.arena_half - cfg.ant_radius)).clamp_min(0)
+    return max(ap.max().item(), pp.max().item(), pb.max().item(), ants_out.max().item())
+
+
+def test_no_nan_no_escape_no_static_overlap_under_random_and_extreme_actions():
+    cfg = SimConfig(max_steps=150)  # includes resets
+    B = 24
+    sim = Sim(cfg, B)
+    gen = torch.Generator().manual_seed(0)
+    worst = 0.0
+    for t in range(220):
+        kind = t % 4
+        if kind == 0:
+            a = torch.rand(B, cfg.num_ants, 3, generator=gen) * 2 - 1
+        elif kind == 1:
+            a = torch.sign(torch.rand(B, cfg.num_ants, 3, generator=gen) - 0.5) * 1e6  # far beyond the bounds
+        elif kind == 2:
+            a = torch.ones(B, cfg.num_ants, 3)  # everyone full ahead and turning
+        else:
+            a = torch.rand(B, cfg.num_ants, 3, generator=gen) * 2 - 1
+            a[::3, 0, 0] = float("nan")
+            a[1::3, 1, 1] = float("inf")
+        out = sim.step(a)
+        for x in (sim.state.ant_pos, sim.state.poly_pos, sim.state.poly_rot, sim.state.poly_vel, out.obs, out.reward):
+            assert torch.isfinite(x).all()
+        worst = max(worst, static_overlap(cfg, sim))
+    assert worst <= STATIC_OVERLAP_TOL, worst
+    g = physics.polygon_geometry(sim.state)
+    assert (g.verts.abs() <= cfg.arena_half + STATIC_OVERLAP_TOL).all()
+
+
+def test_non_finite_actions_equal_their_clean_values():
+    cfg = SimConfig()
+    a = torch.rand(4, cfg.num_ants, 3) * 2 - 1
+    bad, clean = a.clone(), a.clone()
+    bad[0, 0, 0], clean[0, 0, 0] = float("nan"), 0.0
+    bad[1, 2, 1], clean[1, 2, 1] = float("inf"), 1.0
+    bad[2, 4, 2], clean[2, 4, 2] = -float("inf"), -1.0
+    s1, s2 = Sim(cfg, 4), Sim(cfg, 4)
+    for _ in range(3):
+        s1.step(bad)
+        s2.step(clean)
+    assert torch.equal(s1.state.ant_pos, s2.state.ant_pos)
+    assert torch.equal(s1.state.poly_pos, s2.state.poly_pos)
+
+
+def test_free_box_decelerates_as_coulomb_friction_says():
+    # A cube sliding alone: v(t) = v0 - mu g t until it stops, then it stays put.
+    cfg = SimConfig(num_cubes=1, max_barriers=0, contact_friction=0.5)
+    st = make_scene(cfg, ants=[], boxes={1: (0.0, 0.0, 0.0, 1.5, 1.5)})
+    v0 = 2.0
+    st = st.replace(poly_vel=st.poly_vel.clone().index_fill_(1, torch.tensor([1]), 0.0))
+    st.poly_vel[0, 1, 0] = v0
+    sim = Sim(cfg, 1)
+    sim.set_state(st)
+    a = torch.zeros(1, cfg.num_ants, 3)
+    mu_g = cfg.ground_friction * cfg.gravity
+    for n in range(1, 12):
+        sim.step(a)
+        expect = max(0.0, v0 - mu_g * n * cfg.dt)
+        assert sim.state.poly_vel[0, 1, 0].item() == pytest.approx(expect, abs=1e-3)
+    # Stopping distance v0^2 / (2 mu g), up to the substep discretisation (h = 0.01 s).
+    x = sim.state.poly_pos[0, 1, 0].item()
+    assert x == pytest.approx(v0 ** 2 / (2 * mu_g), rel=0.03)
+    for _ in range(5):
+        sim.step(a)
+    assert sim.state.poly_pos[0, 1, 0].item() == pytest.approx(x, abs=1e-6)
+    assert sim.state.poly_vel[1, 1, 0].item() == 0.0
+
+
+PUSH_SLOTS = [(-2.0, 0.0), (-2.0, -1.0), (-2.0, 1.0), (-3.0, -0.5), (-3.0, 0.5)]
+
+
+def push_distance(n_ants: int, steps: int = 50) -> float:
+    """How far n ants pushing straight at the MacGuffin move it in `steps` steps."""
+    cfg = SimConfig(num_cubes=0, max_barriers=0)
+    st = make_scene(cfg, ants=[(x, y, 0.0) for x, y in PUSH_SLOTS[:n_ants]], boxes={0: (0.0, 0.0, 0.0, 3.0, 3.0)},
+                    goal=(18.0, 0.0))
+    sim = Sim(cfg, 1)
+    sim.set_state(st)
+    a = torch.zeros(1, cfg.num_ants, 3)
+    a[..., 0] = 1.0
+    for _ in range(steps):
+        sim.step(a)
+    return sim.state.poly_pos[0, 0, 0].item()
+
+
+def test_one_ant_moves_the_macguffin_far_slower_than_five():
+    one, five = push_distance(1), push_distance(5)
+    assert one < 0.15  # friction 98 against a drive of 100: barely moves in 2 s
+    assert five > 8.0  # at a useful speed: > 4 units/s on average
+    assert five > 50 * one
+
+
+def test_ant_collisions_conserve_momentum():
+    cfg = SimConfig(num_cubes=0, max_barriers=0, ground_friction=0.0, zero_ant_velocity=False)
+    st = make_scene(cfg, ants=[(-1.0, 0.1, 0.0), (1.0, -0.1, 0.0), (0.0, 3.0, 0.0)], boxes={})
+    vel = torch.zeros(2, cfg.num_ants, 1)
+    vel[:, 0, 0] = torch.tensor([4.0, 0.5])
+    vel[:, 1, 0] = torch.tensor([-2.0, 0.0])
+    vel[:, 2, 0] = torch.tensor([0.3, -3.0])
+    st = st.replace(ant_vel=vel)
+    sim = Sim(cfg, 1)
+    sim.set_state(st)
+    p0 = (st.ant_vel * st.ant_active).sum(1)
+    a = torch.zeros(1, cfg.num_ants, 3)
+    touched = False
+    for _ in range(40):
+        sim.step(a)
+        s = sim.state
+        p = (s.ant_vel * s.ant_active).sum(1)
+        assert torch.allclose(p, p0, atol=1e-4), (p, p0)
+        d = torch.linalg.vector_norm(s.ant_pos[:, 0] - s.ant_pos[:, 1], dim=0).item()
+        touched |= d < 1.1
+    assert touched  # they did meet
+
+
+def test_box_against_a_barrier_is_stopped_not_tunnelled():
+    cfg = SimConfig(num_cubes=1, max_barriers=1)
+    K = cfg.num_polygons
+    st = make_scene(cfg, ants=[(-3.0, 0.0, 0.0), (-3.0, -1.0, 0.0), (-3.0, 1.0, 0.0)],
+                    boxes={0: (-0.5, 0.0, 0.0, 3.0, 3.0), K - 1: (2.0, 0.0, 0.0, 0.5, 12.0)})
+    sim = Sim(cfg, 1)
+    sim.set_state(st)
+    a = torch.zeros(1, cfg.num_ants, 3)
+    a[..., 0] = 1.0
+    for _ in range(60):
+        sim.step(a)
+        assert static_overlap(cfg, sim) <= STATIC_OVERLAP_TOL
+    right_edge = physics.polygon_geometry(sim.state).verts[0, 0, :, 0].max().item()
+    assert right_edge == pytest.approx(2.0 - 0.25, abs=STATIC_OVERLAP_TOL)
+
+
+def test_off_centre_push_turns_the_box():
+    cfg = SimConfig(num_cubes=0, max_barriers=0)
+    st = make_scene(cfg, ants=[(-2.0, 1.2, 0.0)], boxes={0: (0.0, 0.0, 0.0, 3.0, 3.0)})
+    # A light MacGuffin so one ant can move it.
+    lv = st.level
+    lv.poly_inv_mass = lv.poly_inv_mass * 20
+    lv.poly_inv_inertia = lv.poly_inv_inertia * 20
+    lv.poly_spin_friction = lv.poly_spin_friction
+    sim = Sim(cfg, 1)
+    sim.set_state(st.replace(level=lv))
+    a = torch.zeros(1, cfg.num_ants, 3)
+    a[..., 0] = 1.0
+    for _ in range(20):
+        sim.step(a)
+    rot = sim.state.poly_rot[:, 0, 0]
+    angle = math.atan2(rot[1].item(), rot[0].item())
+    assert angle < -0.05  # pushed above its centre towards +x: turns clockwise
+    assert rot.norm().item() == pytest.approx(1.0, abs=1e-5)
