@@ -72,6 +72,8 @@ class Bench:
     """Compile the step with torch.compile (about a minute on 2 CPU cores, cached after)."""
     json: bool = False
     """Print one JSON object instead of text."""
+    block_worlds: int = 1024
+    """Step the worlds in blocks of at most this many (cache blocking; see sim.world.Sim)."""
     sim: SimConfig = field(default_factory=SimConfig)
     """World configuration."""
 
@@ -90,6 +92,15 @@ def run_render(args: Render) -> None:
     print(f"wrote {args.out}")
 
 
+def _rss_mib() -> float:
+    """Resident memory of this process now, MiB (Linux; NaN elsewhere)."""
+    try:
+        with open("/proc/self/status") as f:
+            return next(int(line.split()[1]) for line in f if line.startswith("VmRSS:")) / 1024
+    except (OSError, StopIteration):
+        return float("nan")
+
+
 def run_bench(args: Bench) -> dict:
     from sim.world import Sim
 
@@ -101,7 +112,7 @@ def run_bench(args: Bench) -> dict:
         raise ConfigError(f"--device {args.device} was asked for, but this machine has no CUDA device; use --device cpu.")
     B, A = args.worlds, cfg.num_ants
     t0 = time.perf_counter()
-    sim = Sim(cfg, B, device=device, compile=args.compile)
+    sim = Sim(cfg, B, device=device, compile=args.compile, block_worlds=args.block_worlds)
     gen = torch.Generator(device=device).manual_seed(0)
     actions = [torch.rand(B, A, 3, device=device, generator=gen) * 2 - 1 for _ in range(8)]
 
@@ -120,11 +131,13 @@ def run_bench(args: Bench) -> dict:
     dt = time.perf_counter() - t1
     result = {
         "worlds": B, "ants": A, "steps": args.steps, "device": str(device), "compile": args.compile,
+        "block_worlds": args.block_worlds,
         "polygons": cfg.num_polygons, "lidar_rays": cfg.lidar_rays,
         "env_steps_per_s": B * args.steps / dt, "agent_steps_per_s": B * A * args.steps / dt,
         "ms_per_step": 1000 * dt / args.steps, "setup_and_warmup_s": warm_s,
         "threads": torch.get_num_threads(),
-        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,  # includes compiling
+        "rss_mib": _rss_mib(),  # after the timed steps: what stepping B worlds holds
     }
     if args.json:
         print(json.dumps(result))
@@ -132,7 +145,7 @@ def run_bench(args: Bench) -> dict:
         print(f"{B} worlds x {A} ants, {cfg.num_cubes} cubes, {cfg.max_barriers} barrier slots, {args.device}, "
               f"compile={args.compile}: {result['ms_per_step']:.2f} ms/step, "
               f"{result['env_steps_per_s']:,.0f} env-steps/s, {result['agent_steps_per_s']:,.0f} ant-steps/s "
-              f"(setup + warm-up {warm_s:.1f} s, peak memory {result['peak_rss_mib']:,.0f} MiB)")
+              f"(setup + warm-up {warm_s:.1f} s, memory {result['rss_mib']:,.0f} MiB)")
     return result
 
 

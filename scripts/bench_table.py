@@ -32,7 +32,8 @@ def bench(worlds: int, ants: int, cubes: int, barriers: int, steps: int, device:
 
 
 def row(r: dict, label: str) -> str:
-    return (f"| {label} | {r['ms_per_step']:.2f} | {r['env_steps_per_s']:,.0f} | {r['agent_steps_per_s']:,.0f} |")
+    return (f"| {label} | {r['ms_per_step']:.2f} | {r['env_steps_per_s']:,.0f} | {r['agent_steps_per_s']:,.0f} "
+            f"| {r['rss_mib']:,.0f} |")
 
 
 def main() -> None:
@@ -41,7 +42,7 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=50)
     p.add_argument("--device", default="cpu")
     a = p.parse_args()
-    head = "| {} | ms / step | env-steps/s | ant-steps/s |\n|---|---|---|---|"
+    head = "| {} | ms / step | env-steps/s | ant-steps/s | memory MiB |\n|---|---|---|---|---|"
     lines = [f"Measured by `python scripts/bench_table.py --steps {a.steps} --device {a.device}` "
              f"(compiled step, random actions, auto-resets on).", ""]
     lines += ["Worlds (5 ants, 5 cubes, 3 barriers):", "", head.format("worlds")]

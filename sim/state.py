@@ -100,15 +100,6 @@ def state_from_level(level: Level, world_id: Tensor) -> State:
     )
 
 
-def where_level(mask: Tensor, a: Level, b: Level) -> Level:
-    """Per-world select: `a` where mask (B,) is true, else `b`."""
-    return Level(**{f.name: _where_last(mask, getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(Level)})
-
-
-def _where_last(mask: Tensor, a: Tensor, b: Tensor) -> Tensor:
-    return torch.where(mask, a, b)  # mask (B,) broadcasts along the last (world) axis
-
-
 def flatten(obj) -> list[Tensor]:
     """The tensors of a State or Level, depth first in field order (for torch.compile I/O)."""
     out: list[Tensor] = []
@@ -134,14 +125,3 @@ def unflatten(cls, tensors: list[Tensor] | tuple[Tensor, ...], start: int = 0):
 # Field names resolved once, outside any compiled trace (dynamo cannot introspect classes).
 _FIELDS = {cls: tuple(f.name for f in dataclasses.fields(cls)) for cls in (State, Level)}
 _NESTED = {"level": Level, "next_level": Level}
-
-
-def select_worlds(state: State, idx: Tensor | slice) -> State:
-    """The sub-batch of worlds `idx` (a copy); used by tests and the renderer."""
-    def pick(obj):
-        vals = {}
-        for f in dataclasses.fields(obj):
-            v = getattr(obj, f.name)
-            vals[f.name] = pick(v) if dataclasses.is_dataclass(v) else v[..., idx].clone()
-        return type(obj)(**vals)
-    return pick(state)

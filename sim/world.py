@@ -103,11 +103,15 @@ class Sim:
             (so one world alone can replay any world of a batch).
         compile: run the step through `torch.compile` (fast, ~1 minute to compile on 2 CPU
             cores); the eager path gives identical results up to float rounding.
-        solver_iterations: Jacobi iterations of the contact solver per substep.
+        solver_iterations: Jacobi iterations of the contact solver per substep (1 keeps any
+            overlap with a static body under 0.02 in the soak tests; 2 under 0.015).
+        block_worlds: step the worlds in blocks of at most this many, one after another, so
+            each block's intermediates stay in cache: at 4096 worlds one block ran at 28k
+            env-steps/s, blocks of 1024 at about 50k (measured, README).
     """
 
     def __init__(self, cfg: SimConfig, num_worlds: int, device: str | torch.device = "cpu", world_offset: int = 0,
-                 compile: bool = False, solver_iterations: int = 1):
+                 compile: bool = False, solver_iterations: int = 1, block_worlds: int = 1024):
         if not isinstance(num_worlds, int) or num_worlds < 1:
             raise ConfigError(f"num_worlds = {num_worlds!r} is invalid: it must be an integer >= 1.")
         if not isinstance(solver_iterations, int) or not 1 <= solver_iterations <= 16:
@@ -116,7 +120,12 @@ class Sim:
         self.num_worlds = num_worlds
         self.device = torch.device(device)
         self.world_id = torch.arange(num_worlds, device=self.device, dtype=torch.int64) + world_offset
+        if not isinstance(block_worlds, int) or block_worlds < 1:
+            raise ConfigError(f"block_worlds = {block_worlds!r} is invalid: it must be an integer >= 1.")
         self.iterations = solver_iterations
+        n_blocks = -(-num_worlds // block_worlds)
+        size = -(-num_worlds // n_blocks)  # equal blocks (the last may be smaller): one compile, at most two
+        self._blocks = [slice(lo, min(lo + size, num_worlds)) for lo in range(0, num_worlds, size)]
         # The step runs as three pieces (drive, one substep called `substeps` times, finish), so
         # compiling costs one substep's graph, not an unrolled step's.
         self._begin, self._substep, self._finish = _flat_begin, _flat_substep, _flat_finish
@@ -151,10 +160,13 @@ class Sim:
         if tuple(action.shape) != (B, A, 3):
             raise ValueError(f"action has shape {tuple(action.shape)}; expected (worlds, ants, 3) = ({B}, {A}, 3).")
         flat = flatten(self.state)
-        force, torque = self._begin(self.cfg, flat, action.to(self.device, torch.float32).permute(2, 1, 0))
-        for i in range(self.cfg.substeps):  # a fixed count of substeps
-            flat = self._substep(self.cfg, self.iterations, flat, force, torque)
-        flat, out = self._finish(self.cfg, flat)
+        act = action.to(self.device, torch.float32).permute(2, 1, 0)  # (3, A, B)
+        parts = [self._step_block([x[..., blk] for x in flat], act[..., blk]) for blk in self._blocks]
+        if len(parts) == 1:
+            flat, out = parts[0]
+        else:  # world-last state concatenates on its last axis, batch-first outputs on their first
+            flat = [torch.cat(xs, dim=-1) for xs in zip(*(p[0] for p in parts))]
+            out = tuple(torch.cat(xs, dim=0) for xs in zip(*(p[1] for p in parts)))
         self.state = unflatten(State, flat)[0]
         self._since_refresh += 1
         if self._since_refresh >= self.cfg.level_refresh_every:
@@ -162,6 +174,12 @@ class Sim:
         out = StepOutput(*out)
         self.obs = out.obs
         return out
+
+    def _step_block(self, flat: list[Tensor], action: Tensor):
+        force, torque = self._begin(self.cfg, flat, action)
+        for _ in range(self.cfg.substeps):  # a fixed count of substeps
+            flat = self._substep(self.cfg, self.iterations, flat, force, torque)
+        return self._finish(self.cfg, flat)
 
     def set_state(self, st: State) -> Tensor:
         """Replace the whole state (e.g. a hand-made `sim.scene.make_scene`). Returns obs (B, A, D)."""

@@ -1,7 +1,9 @@
 """pytest-benchmark: the full step and LiDAR alone (eager, small batch, so the suite stays fast).
 
 Timing is off in the default run (`--benchmark-disable`: each body runs once and its
-assertions still hold); `make bench` turns it on. Compare figures within one run only.
+assertions still hold); `make bench` turns it on. Compare figures within one run only, as
+ratios to `test_bench_baseline_ray_pairs`: one multiply-add over as many floats as LiDAR has
+ray-polygon pairs, the memory-bound floor of any pass over them.
 """
 
 import torch
@@ -29,6 +31,13 @@ def test_bench_lidar(benchmark):
     # Every ray hits at least the border, never farther than the arena's diagonal.
     assert torch.isfinite(dist).all() and dist.max() <= 2 * CFG.arena_half * 2**0.5 + 1e-3
     assert dist.shape == (CFG.num_ants, CFG.lidar_rays, B)
+
+
+def test_bench_baseline_ray_pairs(benchmark):
+    K, A, R = CFG.num_polygons, CFG.num_ants, CFG.lidar_rays
+    x = torch.rand(K, A, R, B)
+    y = benchmark(torch.addcmul, x, x, x)
+    assert y.shape == (K, A, R, B) and torch.allclose(y, x + x * x)
 
 
 def test_bench_physics_only(benchmark):

@@ -64,3 +64,14 @@ def test_masked_out_ant_changes_nothing_for_the_others():
         assert torch.equal(o1.reward, o2.reward)
     # The inactive ant stayed where it was put.
     assert torch.equal(s2.state.ant_pos[:, 2], pos[:, 2])
+
+
+def test_blocks_of_worlds_step_like_one_batch():
+    B, T = 5, 14
+    acts = actions(B, CFG.num_ants, T, seed=3)
+    one, blocks = Sim(CFG, B), Sim(CFG, B, block_worlds=2)  # blocks of 2, 2 and 1 worlds
+    for t in range(T):
+        o1, o2 = one.step(acts[t]), blocks.step(acts[t])
+        torch.testing.assert_close(o1.obs, o2.obs, atol=1e-5, rtol=0)
+        assert torch.equal(o1.done, o2.done)
+    torch.testing.assert_close(one.state.poly_pos, blocks.state.poly_pos, atol=1e-5, rtol=0)

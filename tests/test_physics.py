@@ -74,7 +74,6 @@ def test_free_box_decelerates_as_coulomb_friction_says():
     cfg = SimConfig(num_cubes=1, max_barriers=0, contact_friction=0.5)
     st = make_scene(cfg, ants=[], boxes={1: (0.0, 0.0, 0.0, 1.5, 1.5)})
     v0 = 2.0
-    st = st.replace(poly_vel=st.poly_vel.clone().index_fill_(1, torch.tensor([1]), 0.0))
     st.poly_vel[0, 1, 0] = v0
     sim = Sim(cfg, 1)
     sim.set_state(st)
@@ -163,7 +162,6 @@ def test_off_centre_push_turns_the_box():
     lv = st.level
     lv.poly_inv_mass = lv.poly_inv_mass * 20
     lv.poly_inv_inertia = lv.poly_inv_inertia * 20
-    lv.poly_spin_friction = lv.poly_spin_friction
     sim = Sim(cfg, 1)
     sim.set_state(st.replace(level=lv))
     a = torch.zeros(1, cfg.num_ants, 3)
