@@ -156,11 +156,15 @@ class SimConfig:
         return 8 + 2 * self.lidar_rays + 2 + int(self.agent_id_obs)
 
 
+def ant_spawn_cell(cfg: SimConfig) -> float:
+    """Side of an ant spawn cell: one ant per cell, jittered, keeps the spawn clearance."""
+    return 2 * cfg.ant_radius + 2 * cfg.spawn_clearance + 0.4
+
+
 def max_ants_that_fit(cfg: SimConfig) -> int:
     """The largest team the spawn grid can place: a quarter of its cells, so that even with
     every barrier and cube down there are free cells to spare."""
-    cell = 2 * cfg.ant_radius + 2 * cfg.spawn_clearance + 0.4
-    per_side = int(2 * cfg.arena_half // cell)
+    per_side = int(2 * cfg.arena_half // ant_spawn_cell(cfg))
     return per_side * per_side // 4
 
 

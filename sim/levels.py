@@ -14,7 +14,7 @@ import torch
 from torch import Tensor
 
 from sim import geometry, rng
-from sim.config import SimConfig
+from sim.config import SimConfig, ant_spawn_cell
 from sim.state import Level
 
 # Streams of random draws, one name each (the values only need to differ).
@@ -32,11 +32,6 @@ def cube_cell(cfg: SimConfig) -> float:
 def cube_bound_radius(cfg: SimConfig) -> float:
     side = cfg.cube_base * cfg.cube_scale_max
     return side * math.sqrt(0.5) if cfg.cube_sides == 4 else side / 2
-
-
-def ant_cell(cfg: SimConfig) -> float:
-    """Side of an ant spawn cell (see `config.max_ants_that_fit`)."""
-    return 2 * cfg.ant_radius + 2 * cfg.spawn_clearance + 0.4
 
 
 def generate(cfg: SimConfig, world_id: Tensor, episode: Tensor) -> Level:
@@ -85,9 +80,7 @@ def generate(cfg: SimConfig, world_id: Tensor, episode: Tensor) -> Level:
     ipm = torch.cat([mg_ipm, cube_inertia_per_mass], dim=0)  # (1 + N, B) inertia per unit mass
     inv_mass = torch.cat([1 / mass, mass.new_zeros(M, B)])  # barriers are static
     inv_inertia = torch.cat([1 / (mass * ipm), mass.new_zeros(M, B)])
-    # Ground friction torque mu g m r_f, with r_f the mean footprint radius ~ (2/3) sqrt(2 I/m).
-    r_f = (2 / 3) * torch.sqrt(2 * ipm)
-    spin = torch.cat([cfg.ground_friction * cfg.gravity * r_f / ipm, mass.new_zeros(M, B)])
+    spin = torch.cat([spin_friction(cfg, ipm), mass.new_zeros(M, B)])
 
     poly_pos = torch.cat([mg_pos[:, None], cube_pos, bar_pos], dim=1)  # (2, K, B)
     poly_angle = torch.cat([torch.zeros(1, B, device=dev), cube_angle, torch.zeros(M, B, device=dev)])
@@ -117,9 +110,17 @@ def generate(cfg: SimConfig, world_id: Tensor, episode: Tensor) -> Level:
     ))
 
 
+def spin_friction(cfg: SimConfig, inertia_per_mass: Tensor) -> Tensor:
+    """Angular deceleration from ground friction, rad/s^2: torque mu g m r_f over I, with r_f
+    the footprint's mean radius, taken as (2/3) sqrt(2 I / m) (exact for a disc, 0.6% off
+    for a square)."""
+    r_f = (2 / 3) * torch.sqrt(2 * inertia_per_mass)
+    return cfg.ground_friction * cfg.gravity * r_f / inertia_per_mass
+
+
 def contiguous(level: Level) -> Level:
-    """Every field in plain worlds-last memory order: permuted views would make the compiled
-    step iterate across worlds with strides (measured 2-4x slower)."""
+    """Every field in plain worlds-last memory order: permuted views made the compiled LiDAR
+    read vertices with strides (98 -> 88 ms at 4096 worlds once contiguous)."""
     return Level(**{k: v.contiguous() for k, v in vars(level).items()})
 
 
@@ -209,7 +210,7 @@ def _cubes(cfg, key, mg_pos, mg_half, goal_pos, goal_half, bar_pos, bar_half, ba
 def _ants(cfg, key, poly_pos, poly_rot, normal, offset, poly_active):
     """A ants in distinct cells of a fine grid, clear of every polygon, random headings."""
     L, A, B = cfg.arena_half, cfg.num_ants, poly_pos.shape[-1]
-    cell = ant_cell(cfg)
+    cell = ant_spawn_cell(cfg)
     G = int(2 * L // cell)
     n_cand = min(G * G, 4 * A + 32)
     pts, keys = _random_cells(key(_ANT_CELL), G, cell, L, (cell - 2 * cfg.ant_radius - cfg.spawn_clearance) / 2, n_cand)

@@ -32,6 +32,9 @@ from sim.config import SimConfig
 from sim.state import State
 
 _EPS = 1e-9
+# Jacobi iterations per substep: 1 keeps any overlap with a static body under 0.02 in the
+# soak tests (2: under 0.015) at half the cost.
+SOLVER_ITERATIONS = 1
 
 
 class Contact(NamedTuple):
@@ -243,7 +246,7 @@ def sum_deltas(cs: dict[str, Contact], side_fn) -> Deltas:
     return Deltas(ant_x, ant_y, poly(pax, ppx, qqx, pbx), poly(pay, ppy, qqy, pby), poly(pat, ppt, qqt, pbt))
 
 
-def substep(cfg: SimConfig, st: State, force: Tensor, torque: Tensor, iterations: int = 2) -> State:
+def substep(cfg: SimConfig, st: State, force: Tensor, torque: Tensor, iterations: int = SOLVER_ITERATIONS) -> State:
     """One physics substep.
 
     Args:
@@ -278,8 +281,7 @@ def substep(cfg: SimConfig, st: State, force: Tensor, torque: Tensor, iterations
     slip = cfg.ground_friction * cfg.gravity * h * h
     ant_pos = x0 + _shrink(ant_pos - x0, slip)
     poly_pos = px0 + _shrink(poly_pos - px0, slip)
-    ant_inv_i = 1.0 / (0.5 * cfg.ant_radius**2)
-    ant_spin = cfg.ground_friction * cfg.gravity * (2 / 3) * cfg.ant_radius * ant_inv_i
+    ant_spin = cfg.ground_friction * cfg.gravity * (2 / 3) * cfg.ant_radius / (0.5 * cfg.ant_radius**2)  # a disc
     ant_turn = _shrink_angle(ant_turn, ant_spin * h * h)
     poly_turn = _shrink_angle(poly_turn, lv.poly_spin_friction * h * h)
 
@@ -344,7 +346,7 @@ def drive(cfg: SimConfig, st: State, action: Tensor) -> tuple[Tensor, Tensor]:
     return torch.stack([fx, fy]), cfg.ant_torque * turn
 
 
-def physics_step(cfg: SimConfig, st: State, action: Tensor, iterations: int = 2) -> State:
+def physics_step(cfg: SimConfig, st: State, action: Tensor, iterations: int = SOLVER_ITERATIONS) -> State:
     """One env step of physics: `cfg.substeps` substeps, then the ants' velocities are zeroed
     (if `cfg.zero_ant_velocity`, as the original)."""
     force, torque = drive(cfg, st, action)

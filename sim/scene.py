@@ -65,7 +65,7 @@ def make_scene(cfg: SimConfig, ants: list[tuple[float, float, float]], boxes: di
     ipm = (half[0] ** 2 + half[1] ** 2) / 3
     inv_mass = torch.where(movable, 1 / mass, 0.0)
     inv_inertia = torch.where(movable, 1 / (mass * ipm), 0.0)
-    spin = torch.where(movable, cfg.ground_friction * cfg.gravity * (2 / 3) * torch.sqrt(2 * ipm) / ipm, 0.0)
+    spin = torch.where(movable, levels.spin_friction(cfg, ipm), 0.0)
 
     goal_pos = torch.tensor(goal, dtype=torch.float32)[:, None]
     lv = lv.__class__(

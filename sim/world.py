@@ -58,7 +58,8 @@ def finish_step(cfg: SimConfig, st: State) -> tuple[State, StepOutput]:
     return st, StepOutput(obs, reward, success, time_out & ~success, done, progress, count)
 
 
-def step(cfg: SimConfig, st: State, action: Tensor, iterations: int = 2) -> tuple[State, StepOutput]:
+def step(cfg: SimConfig, st: State, action: Tensor,
+         iterations: int = physics.SOLVER_ITERATIONS) -> tuple[State, StepOutput]:
     """One env step of all worlds: physics, then `finish_step`.
 
     Args:
@@ -101,17 +102,18 @@ class Sim:
         device: where every tensor lives ("cpu", "cuda", ...).
         world_offset: id of the first world; world b draws levels as world `world_offset + b`
             (so one world alone can replay any world of a batch).
-        compile: run the step through `torch.compile` (fast, ~1 minute to compile on 2 CPU
-            cores); the eager path gives identical results up to float rounding.
-        solver_iterations: Jacobi iterations of the contact solver per substep (1 keeps any
-            overlap with a static body under 0.02 in the soak tests; 2 under 0.015).
+        compile: run the step through `torch.compile` (about 2 minutes to compile on 2 CPU
+            cores, seconds once inductor's disk cache has it); the eager path gives the same
+            results up to float rounding (tests/test_slow.py).
+        solver_iterations: Jacobi iterations of the contact solver per substep
+            (`physics.SOLVER_ITERATIONS` says what the default buys).
         block_worlds: step the worlds in blocks of at most this many, one after another, so
-            each block's intermediates stay in cache: at 4096 worlds one block ran at 28k
-            env-steps/s, blocks of 1024 at about 50k (measured, README).
+            each block's intermediates stay in cache. Measured at 4096 worlds: one block 28k
+            env-steps/s, blocks of 2048 30k, 1024 39k, 512 31k.
     """
 
     def __init__(self, cfg: SimConfig, num_worlds: int, device: str | torch.device = "cpu", world_offset: int = 0,
-                 compile: bool = False, solver_iterations: int = 1, block_worlds: int = 1024):
+                 compile: bool = False, solver_iterations: int = physics.SOLVER_ITERATIONS, block_worlds: int = 1024):
         if not isinstance(num_worlds, int) or num_worlds < 1:
             raise ConfigError(f"num_worlds = {num_worlds!r} is invalid: it must be an integer >= 1.")
         if not isinstance(solver_iterations, int) or not 1 <= solver_iterations <= 16:

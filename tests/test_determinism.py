@@ -75,3 +75,15 @@ def test_blocks_of_worlds_step_like_one_batch():
         torch.testing.assert_close(o1.obs, o2.obs, atol=1e-5, rtol=0)
         assert torch.equal(o1.done, o2.done)
     torch.testing.assert_close(one.state.poly_pos, blocks.state.poly_pos, atol=1e-5, rtol=0)
+
+
+def test_pure_step_function_equals_sim_step():
+    from sim.world import step
+
+    sim = Sim(CFG, 3)
+    st = sim.state
+    a = actions(3, CFG.num_ants, 1, seed=4)[0]
+    st2, out = step(CFG, st, a.permute(2, 1, 0), sim.iterations)
+    ref = sim.step(a)
+    assert torch.equal(out.obs, ref.obs) and torch.equal(out.reward, ref.reward)
+    assert torch.equal(st2.poly_pos, sim.state.poly_pos)

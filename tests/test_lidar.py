@@ -4,6 +4,8 @@ import math
 
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st_
 
 from sim import lidar, physics
 from sim.config import SimConfig
@@ -75,3 +77,31 @@ def test_ray_starting_inside_a_body_reads_zero():
     st = make_scene(CFG, ants=[(0.0, 0.0, 0.0)], boxes={1: (0.0, 0.0, 0.0, 2.0, 2.0)})
     dist, cls = cast(st)
     assert torch.all(dist[0, :, 0] == 0) and torch.all(cls[0, :, 0] == lidar.CUBE)
+
+
+@settings(max_examples=60, deadline=None)
+@given(bx=st_.floats(-6, 6), by=st_.floats(-6, 6), angle=st_.floats(-3.2, 3.2), w=st_.floats(0.5, 4), h=st_.floats(0.5, 4),
+       heading=st_.floats(-3.2, 3.2))
+def test_lidar_agrees_with_a_ray_march(bx, by, angle, w, h, heading):
+    """Any box pose, any heading: no marched point before the reported hit is inside anything,
+    and the reported hit lies on the box's boundary or the border."""
+    st = make_scene(CFG, ants=[(0.0, 0.0, heading)], boxes={1: (bx, by, angle, w, h)})
+    dist, _ = cast(st)
+    d = dist[0, :, 0]  # (R,)
+    ux, uy = lidar.ray_directions(CFG, st.ant_dir)
+    ux, uy = ux[0, :, 0], uy[0, :, 0]  # (R,)
+    c, s = math.cos(angle), math.sin(angle)
+
+    def box_sdf(px, py):  # > 0 outside the box, < 0 inside (exact on the faces' normals)
+        lx, ly = c * (px - bx) + s * (py - by), -s * (px - bx) + c * (py - by)
+        return torch.maximum(lx.abs() - w / 2, ly.abs() - h / 2)
+
+    t = torch.arange(0, 30, 1e-3)[None]  # (1, T)
+    px, py = t * ux[:, None], t * uy[:, None]  # (R, T)
+    solid = (box_sdf(px, py) <= 0) | (px.abs() >= CFG.arena_half) | (py.abs() >= CFG.arena_half)
+    before = t < (d[:, None] - 2e-3)
+    assert not (solid & before).any()  # nothing was skipped
+    hx, hy = d * ux, d * uy
+    on_box = box_sdf(hx, hy).abs() < 1e-3
+    on_border = (torch.maximum(hx.abs(), hy.abs()) - CFG.arena_half).abs() < 1e-3
+    assert (on_box | on_border | (d == 0)).all()
