@@ -27,7 +27,7 @@ bench: $(STAMP)
 
 # The README's throughput tables (compiled step; each line compiles once, cached after).
 bench-table: $(STAMP)
-	$(PY) scripts/bench_table.py --out results/bench_table.md
+	$(PY) scripts/bench_table.py --steps 30 --out results/bench_table.md
 
 render: $(STAMP)
 	$(PY) hive.py render --seed 0 --out results/world.png --rays

@@ -129,6 +129,11 @@ def _first_valid(valid: Tensor) -> tuple[Tensor, Tensor]:
     return valid.to(torch.uint8).argmax(dim=0), valid.any(dim=0)
 
 
+def _take(x: Tensor, idx: Tensor) -> Tensor:
+    """Candidate idx (B,) of each world from x (2, T, B) -> (2, B)."""
+    return x.gather(1, idx[None, None].expand(2, 1, -1))[:, 0]
+
+
 def _barriers(cfg, key, mg_pos, mg_half, goal_pos, goal_half):
     """0..max_barriers axis-aligned walls by rejection sampling, 30 tries each, in order."""
     dev, B, L, T, M = mg_pos.device, mg_pos.shape[1], cfg.arena_half, cfg.barrier_tries, cfg.max_barriers
@@ -150,8 +155,7 @@ def _barriers(cfg, key, mg_pos, mg_half, goal_pos, goal_half):
             gap = geometry.aabb_gap(c[:, :, None], h[:, :, None], pos[:, None, :m], half[:, None, :m])  # (T, m, B)
             ok &= ((gap >= cfg.barrier_clear_barrier) | ~active[None, :m]).all(dim=1)
         idx, found = _first_valid(ok)
-        take = lambda t: t.gather(-2, idx[None, None].expand(2, 1, B))[:, 0]  # noqa: E731
-        pos[:, m], half[:, m] = take(c), take(h)
+        pos[:, m], half[:, m] = _take(c, idx), _take(h, idx)
         active[m] = found & (m < want)
     return pos, half, active
 

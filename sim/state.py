@@ -21,9 +21,6 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-X, Y = 0, 1  # component axis of every 2-D vector field
-
-
 @dataclass
 class Level:
     """A fresh episode's initial conditions: what level generation produces."""

@@ -71,7 +71,7 @@ def step(cfg: SimConfig, st: State, action: Tensor,
 
 def where_state(mask: Tensor, a: State, b: State) -> State:
     """Per-world select of every field: `a` where mask (B,) is true, else `b`."""
-    flat = [torch.where(mask, x, y) for x, y in zip(flatten(a), flatten(b))]
+    flat = [torch.where(mask, x, y) for x, y in zip(flatten(a), flatten(b), strict=True)]
     return unflatten(State, flat)[0]
 
 

@@ -36,7 +36,7 @@ def test_carrying_to_the_goal_pays_progress_plus_success_and_ends_the_episode():
     a = torch.zeros(1, cfg.num_ants, 3)
     a[..., 0] = 1.0
     total = 0.0
-    for t in range(200):
+    for _ in range(200):
         out = sim.step(a)
         total += out.reward.item()
         if out.done.item():
