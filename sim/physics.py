@@ -6,7 +6,7 @@ of an iteration are found from the same positions and their corrections summed),
 ground friction to the substep's displacement, derives velocities from displacements as
 position-based dynamics does (so resolved contacts are perfectly inelastic), and finally
 applies Coulomb friction between touching bodies as velocity impulses bounded by
-mu x the normal impulse.
+mu x the normal impulse (from the relative velocity the bodies entered the contact with).
 
 Contacts, each with a penetration depth d, a normal n pushing body i out of body j, and
 the contact point as offsets r_i, r_j from the two centres:
@@ -259,6 +259,7 @@ def substep(cfg: SimConfig, st: State, force: Tensor, torque: Tensor, iterations
     dyn = lv.poly_inv_mass > 0
     ant_inertia = 0.5 * cfg.ant_mass * cfg.ant_radius**2
     ant_v = st.ant_vel + h * act * force / cfg.ant_mass
+    v_in = ant_v  # (2, A, B) the ants' velocities entering this substep's contacts
     ant_w = st.ant_angvel + h * act * torque / ant_inertia
     x0, px0, rot0 = st.ant_pos, st.poly_pos, st.poly_rot
     ant_pos = x0 + h * ant_v
@@ -296,16 +297,19 @@ def substep(cfg: SimConfig, st: State, force: Tensor, torque: Tensor, iterations
     poly_v = (poly_pos - px0) / h
     poly_w = poly_turn / h
 
-    # Coulomb friction between bodies, from the last iteration's contacts.
+    # Coulomb friction between bodies, from the last iteration's contacts and the velocities the
+    # bodies entered them with (before the projection): it then depends on nothing the position
+    # pass computes, so the compiler evaluates both from one contact search instead of two.
     mu = cfg.contact_friction
+    pv, pw = st.poly_vel, st.poly_angvel
     f = {
         # Ants: contact points sit on the line through their centres (r = 0), so spin adds nothing.
-        "ant_ant": _friction_deltas(cs["ant_ant"], ant_v[:, :, None], 0.0, ant_v[:, None], 0.0, mu, h),
-        "ant_poly": _friction_deltas(cs["ant_poly"], ant_v[:, :, None], 0.0, poly_v[:, None], poly_w[None], mu, h),
-        "poly_poly": _friction_deltas(cs["poly_poly"], poly_v[:, :, None, None], poly_w[:, None, None],
-                                      poly_v[:, None, :, None], poly_w[None, :, None], mu, h),
-        "poly_border": _friction_deltas(cs["poly_border"], poly_v[:, None, :, None], poly_w[None, :, None],
-                                        torch.zeros((), device=poly_v.device).expand(2), 0.0, mu, h),
+        "ant_ant": _friction_deltas(cs["ant_ant"], v_in[:, :, None], 0.0, v_in[:, None], 0.0, mu, h),
+        "ant_poly": _friction_deltas(cs["ant_poly"], v_in[:, :, None], 0.0, pv[:, None], pw[None], mu, h),
+        "poly_poly": _friction_deltas(cs["poly_poly"], pv[:, :, None, None], pw[:, None, None],
+                                      pv[:, None, :, None], pw[None, :, None], mu, h),
+        "poly_border": _friction_deltas(cs["poly_border"], pv[:, None, :, None], pw[None, :, None],
+                                        torch.zeros((), device=pv.device).expand(2), 0.0, mu, h),
     }
     dv = sum_deltas(f, lambda pair: pair)
     ant_v = ant_v + act * torch.stack([dv.ant_x, dv.ant_y])
