@@ -98,3 +98,18 @@ def test_vecenv_contract():
     assert log["/episode/success_rate"].item() == 0.0
     assert log["/episode/length"].item() == 4.0
     assert set(log) == {"/episode/success_rate", "/episode/progress", "/episode/length"}
+
+
+def test_setting_episode_length_buf_moves_the_time_out():
+    # rsl-rl may start worlds at random points of their episodes.
+    cfg = SimConfig(max_steps=6)
+    env = HiveEnv(cfg, 4)
+    env.episode_length_buf = torch.tensor([0, 2, 4, 5])
+    done_at = [None] * 4
+    for t in range(1, 7):
+        _, _, dones, extras = env.step(torch.zeros(4, 3 * cfg.num_ants))
+        for b in range(4):
+            if dones[b] and done_at[b] is None:
+                done_at[b] = t
+                assert extras["time_outs"][b]
+    assert done_at == [6, 4, 2, 1]
