@@ -172,3 +172,26 @@ def test_off_centre_push_turns_the_box():
     angle = math.atan2(rot[1].item(), rot[0].item())
     assert angle < -0.05  # pushed above its centre towards +x: turns clockwise
     assert rot.norm().item() == pytest.approx(1.0, abs=1e-5)
+
+
+def oblique_push(mu: float):
+    """An ant driving at 45 degrees into a cube's left face for 6 steps: (cube dy, ant y)."""
+    cfg = SimConfig(num_cubes=1, max_barriers=0, contact_friction=mu)
+    st = make_scene(cfg, ants=[(-1.3, 0.0, math.pi / 4)], boxes={1: (0.0, 0.0, 0.0, 1.5, 1.5)})
+    sim = Sim(cfg, 1)
+    sim.set_state(st)
+    a = torch.zeros(1, cfg.num_ants, 3)
+    a[..., 0] = 1.0
+    for _ in range(6):
+        sim.step(a)
+    return sim.state.poly_pos[1, 1, 0].item(), sim.state.ant_pos[1, 0, 0].item()
+
+
+def test_friction_between_bodies_drags_along_the_face():
+    # Without friction the face's normal (+x) is the only direction the cube is pushed in;
+    # Coulomb friction drags it along the face (+y) the more, the larger mu, and holds the
+    # ant back from sliding along it.
+    (dy0, ant0), (dy5, ant5), (dy10, ant10) = oblique_push(0.0), oblique_push(0.5), oblique_push(1.0)
+    assert abs(dy0) < 0.01
+    assert 0.05 < dy5 < dy10
+    assert ant10 < ant5 < ant0
