@@ -92,6 +92,17 @@ def test_free_box_decelerates_as_coulomb_friction_says():
     assert sim.state.poly_vel[1, 1, 0].item() == 0.0
 
 
+def drive_ahead(cfg: SimConfig, st, steps: int) -> Sim:
+    """Step a hand-made one-world scene with every ant at full forward drive."""
+    sim = Sim(cfg, 1)
+    sim.set_state(st)
+    a = torch.zeros(1, cfg.num_ants, 3)
+    a[..., 0] = 1.0
+    for _ in range(steps):
+        sim.step(a)
+    return sim
+
+
 PUSH_SLOTS = [(-2.0, 0.0), (-2.0, -1.0), (-2.0, 1.0), (-3.0, -0.5), (-3.0, 0.5)]
 
 
@@ -100,13 +111,7 @@ def push_distance(n_ants: int, steps: int = 50) -> float:
     cfg = SimConfig(num_cubes=0, max_barriers=0)
     st = make_scene(cfg, ants=[(x, y, 0.0) for x, y in PUSH_SLOTS[:n_ants]], boxes={0: (0.0, 0.0, 0.0, 3.0, 3.0)},
                     goal=(18.0, 0.0))
-    sim = Sim(cfg, 1)
-    sim.set_state(st)
-    a = torch.zeros(1, cfg.num_ants, 3)
-    a[..., 0] = 1.0
-    for _ in range(steps):
-        sim.step(a)
-    return sim.state.poly_pos[0, 0, 0].item()
+    return drive_ahead(cfg, st, steps).state.poly_pos[0, 0, 0].item()
 
 
 def test_one_ant_moves_the_macguffin_far_slower_than_five():
@@ -162,12 +167,7 @@ def test_off_centre_push_turns_the_box():
     lv = st.level
     lv.poly_inv_mass = lv.poly_inv_mass * 20
     lv.poly_inv_inertia = lv.poly_inv_inertia * 20
-    sim = Sim(cfg, 1)
-    sim.set_state(st.replace(level=lv))
-    a = torch.zeros(1, cfg.num_ants, 3)
-    a[..., 0] = 1.0
-    for _ in range(20):
-        sim.step(a)
+    sim = drive_ahead(cfg, st.replace(level=lv), 20)
     rot = sim.state.poly_rot[:, 0, 0]
     angle = math.atan2(rot[1].item(), rot[0].item())
     assert angle < -0.05  # pushed above its centre towards +x: turns clockwise
@@ -178,12 +178,7 @@ def oblique_push(mu: float):
     """An ant driving at 45 degrees into a cube's left face for 6 steps: (cube dy, ant y)."""
     cfg = SimConfig(num_cubes=1, max_barriers=0, contact_friction=mu)
     st = make_scene(cfg, ants=[(-1.3, 0.0, math.pi / 4)], boxes={1: (0.0, 0.0, 0.0, 1.5, 1.5)})
-    sim = Sim(cfg, 1)
-    sim.set_state(st)
-    a = torch.zeros(1, cfg.num_ants, 3)
-    a[..., 0] = 1.0
-    for _ in range(6):
-        sim.step(a)
+    sim = drive_ahead(cfg, st, 6)
     return sim.state.poly_pos[1, 1, 0].item(), sim.state.ant_pos[1, 0, 0].item()
 
 
