@@ -5,6 +5,9 @@ Examples:
     python hive.py bench --worlds 4096 --ants 5 --steps 200
     python hive.py bench --worlds 256 --ants 8 --steps 50 --no-compile --json
     python hive.py render --seed 7 --out tri.png --sim.cube-sides 3 --sim.max-barriers 0
+    python hive.py train --model hive --pooling attention --ants 5 --worlds 1024 --iterations 200 --run hive
+    python hive.py train --run hive --iterations 400 --resume
+    python hive.py bench --train --worlds 1024 --ants 5 --model hive --json
 
 Every flag comes from a typed dataclass below (or `sim.config.SimConfig`, under `--sim.*`);
 `python hive.py CMD --help` lists them with their documentation.
@@ -17,10 +20,15 @@ import resource
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Annotated
 
 import torch
 import tyro
 
+from nets.config import ModelConfig
+from ppo.checkpoint import CheckpointError
+from ppo.config import PPOConfig
+from ppo.train import TrainArgs
 from sim.config import ConfigError, SimConfig
 
 
@@ -74,6 +82,15 @@ class Bench:
     """Print one JSON object instead of text."""
     block_worlds: int = 1024
     """Step the worlds in blocks of at most this many (cache blocking; see sim.world.Sim)."""
+    train: bool = False
+    """Benchmark whole training iterations instead (rollout inference + PPO update), with the
+    split of an iteration, the model's FLOPs per env-step and a matmul peak, all in this run."""
+    iterations: int = 3
+    """--train: timed iterations (after one warm-up iteration)."""
+    net: Annotated[ModelConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=ModelConfig)
+    """--train: the model (flags --model, --pooling, --width, --bf16, ...)."""
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    """--train: PPO settings."""
     sim: SimConfig = field(default_factory=SimConfig)
     """World configuration."""
 
@@ -110,6 +127,8 @@ def run_bench(args: Bench) -> dict:
     device = torch.device(args.device)
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ConfigError(f"--device {args.device} was asked for, but this machine has no CUDA device; use --device cpu.")
+    if args.train:
+        return _bench_train(args, cfg)
     B, A = args.worlds, cfg.num_ants
     t0 = time.perf_counter()
     sim = Sim(cfg, B, device=device, compile=args.compile, block_worlds=args.block_worlds)
@@ -149,7 +168,35 @@ def run_bench(args: Bench) -> dict:
     return result
 
 
-COMMANDS = {"render": (Render, run_render), "bench": (Bench, run_bench)}
+def _bench_train(args: Bench, cfg: SimConfig) -> dict:
+    from ppo.bench import bench_train
+
+    if args.iterations < 1:
+        raise ConfigError(f"--iterations ({args.iterations}) must be >= 1.")
+    r = bench_train(cfg, args.worlds, args.net, args.ppo, args.iterations, args.device, args.compile)
+    if args.json:
+        print(json.dumps(r))
+        return r
+    sp = r["split_s"]
+    print(f"{r['worlds']} worlds x {r['ants']} ants, {r['model']} ({r['pooling']}, width {r['width']}, "
+          f"bf16={r['bf16']}, {r['parameters']:,} parameters), T={r['steps_per_env']}, "
+          f"{r['epochs']} epochs x {r['minibatches']} minibatches")
+    print(f"  sim alone {r['env_steps_per_s']:,.0f} env-steps/s; whole loop {r['train_env_steps_per_s']:,.0f} "
+          f"env-steps/s ({r['iteration_s']:.2f} s per iteration)")
+    print("  split: " + ", ".join(f"{k} {v:.2f} s ({v / r['iteration_s']:.0%})" for k, v in sp.items()))
+    print(f"  networks: {r['model_flops_per_env_step'] / 1e6:.2f} MFLOP per env-step, "
+          f"{r['model_gflops_per_s']:.1f} GFLOP/s against a {r['peak_gflops_per_s']:.1f} GFLOP/s matmul peak "
+          f"({r['fraction_of_peak']:.0%}); non-network share {r['non_network_share']:.0%}")
+    return r
+
+
+def run_train(args: TrainArgs) -> None:
+    from ppo.train import train
+
+    train(args)
+
+
+COMMANDS = {"render": (Render, run_render), "bench": (Bench, run_bench), "train": (TrainArgs, run_train)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -160,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(args, cls):
                 fn(args)
         return 0
-    except ConfigError as e:
+    except (ConfigError, CheckpointError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
 

@@ -43,6 +43,12 @@ class HiveEnv(VecEnv):
         self.device = self.sim.device
         z = torch.zeros(num_envs, device=self.device)
         self._last_success, self._last_progress, self._last_length, self._finished = z.clone(), z.clone(), z.clone(), z.clone()
+        self._num_envs_t = torch.tensor(float(num_envs), device=self.device)
+        self.totals = torch.zeros(len(self.TOTALS), device=self.device)
+        """Running sums since construction, in the order of TOTALS (read once per iteration)."""
+
+    TOTALS = ("episodes", "successes", "episode_steps", "reward", "env_steps")
+    """episodes finished, of which successes, their summed lengths, summed reward, world-steps."""
 
     @property
     def episode_length_buf(self) -> torch.Tensor:
@@ -89,5 +95,7 @@ class HiveEnv(VecEnv):
             "/episode/progress": (self._last_progress * self._finished).sum() / n,
             "/episode/length": (self._last_length * self._finished).sum() / n,
         }
+        self.totals += torch.stack([done.sum(), out.terminated.float().sum(), (done * out.episode_length).sum(),
+                                    out.reward.float().sum(), self._num_envs_t])
         extras = {"time_outs": out.truncated, "log": log}
         return self._obs(), out.reward, out.done, extras

@@ -1,0 +1,64 @@
+"""The model's typed config, and its translation into rsl-rl's actor / critic dicts."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Literal
+
+from nets.pooling import POOLINGS
+from sim.config import ConfigError
+
+MODELS = ("hive", "hive-lstm", "mlp")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Which network, and its sizes. Defaults are the paper's (REFERENCE.md, "Networks")."""
+
+    model: Literal["hive", "hive-lstm", "mlp"] = "hive"
+    """hive: non-recurrent HIVE; hive-lstm: with an LSTM hive mind; mlp: the joint-state baseline."""
+    pooling: Literal["attention", "mean", "max", "none"] = "attention"
+    """How the ants' messages become one command (HIVE models only; 'none' = no communication)."""
+    width: int = 128
+    """W, message and command width of the HIVE models."""
+    heads: int = 8
+    """Attention heads (W must be a multiple)."""
+    mlp_width_per_ant: int = 128
+    """Joint MLP baseline: hidden width per ant (its width is A times this)."""
+    mlp_layers: int = 3
+    """Joint MLP baseline: hidden layers."""
+    init_std: float = 1.0
+    """Initial action std, one per action dimension shared by all ants."""
+    obs_normalization: bool = False
+    """Normalise per-ant features with running statistics (ours are already scaled to about [-1, 1])."""
+    bf16: bool = False
+    """Run the networks under bfloat16 autocast (CPUs with AVX-512 BF16 run about 2x faster)."""
+
+    def __post_init__(self) -> None:
+        def need(ok: bool, name: str, rule: str) -> None:
+            if not ok:
+                raise ConfigError(f"ModelConfig.{name} = {getattr(self, name)!r} is invalid: {rule}.")
+        need(self.model in MODELS, "model", f"choose one of {', '.join(MODELS)}")
+        need(self.pooling in POOLINGS, "pooling", f"choose one of {', '.join(POOLINGS)}")
+        need(not (self.model == "hive-lstm" and self.pooling == "none"), "pooling",
+             "the recurrent model needs a team command, so 'none' is for the non-recurrent model")
+        need(self.width >= 1 and self.heads >= 1 and self.width % self.heads == 0, "width",
+             f"it must be a positive multiple of heads ({self.heads})")
+        need(self.mlp_width_per_ant >= 1 and self.mlp_layers >= 1, "mlp_width_per_ant",
+             "mlp_width_per_ant and mlp_layers must be >= 1")
+        need(self.init_std > 1e-3, "init_std", "it must be > 1e-3")
+
+    def actor_critic(self) -> tuple[dict, dict]:
+        """Fresh rsl-rl ``actor`` and ``critic`` dicts (rsl-rl mutates what it is given)."""
+        common = {"obs_normalization": self.obs_normalization, "bf16": self.bf16}
+        if self.model == "mlp":
+            net = {"class_name": "nets.mlp:JointMLP", "width_per_ant": self.mlp_width_per_ant,
+                   "layers": self.mlp_layers, **common}
+        else:
+            net = {"class_name": "nets.hive:HiveModel", "width": self.width, "heads": self.heads,
+                   "pooling": self.pooling, "recurrent": self.model == "hive-lstm", **common}
+        dist = {"class_name": "nets.distribution:AntGaussian", "init_std": self.init_std}
+        return {**net, "distribution_cfg": dist}, dict(net)
+
+    def to_dict(self) -> dict:
+        return asdict(self)

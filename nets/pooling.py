@@ -1,0 +1,92 @@
+"""Pooling: many ant messages in, one team vector out (the paper's ablation, one flag each).
+
+Every pooling takes messages (..., A, W) and the ant mask (..., A) and returns the pooled
+vector (..., W) and the weight each ant received (..., A), which replays draw. Inactive ants
+get weight 0 and never change the result; a world with no active ant pools to zeros.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+
+POOLINGS = ("attention", "mean", "max", "none")
+
+
+class AttentionPool(nn.Module):
+    """Multi-head attention with one learned query over the active ants' messages.
+
+    Equal to ``nn.MultiheadAttention`` with a single learned query, rewritten so that no
+    W x W matmul runs per ant: with one query, head h's score of message m is
+    q_h . (W_k m)_h = m . (W_k,h^T q_h), one W x H matmul for all heads; and the values'
+    projection commutes with the weighted sum, so W_v runs once per world on the H
+    weighted sums of raw messages instead of once per ant.
+    """
+
+    def __init__(self, width: int, heads: int) -> None:
+        super().__init__()
+        if width % heads:
+            raise ValueError(f"attention width {width} must be a multiple of its {heads} heads.")
+        self.heads, self.head_dim = heads, width // heads
+        self.query = nn.Parameter(torch.randn(width) * width ** -0.5)  # the learned query, (W,)
+        self.k_proj = nn.Linear(width, width)
+        self.v_proj = nn.Linear(width, width)
+        self.out_proj = nn.Linear(width, width)
+
+    def forward(self, msgs: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        *lead, A, W = msgs.shape
+        H, dh = self.heads, self.head_dim
+        # A learned query needs no W_q: W_q q + b_q is just another learned vector.
+        q = self.query.view(H, dh)
+        wk = self.k_proj.weight.view(H, dh, W)
+        score_w = torch.einsum("hd,hdw->wh", q, wk) * dh ** -0.5  # (W, H)
+        score_b = (q * self.k_proj.bias.view(H, dh)).sum(-1) * dh ** -0.5  # (H,)
+        scores = msgs @ score_w + score_b  # (..., A, H)
+        # a finite fill keeps the backward pass free of NaN when a world has no active ant
+        scores = scores.masked_fill(~mask[..., None], -1e9)
+        weights = torch.softmax(scores, dim=-2) * mask[..., None]  # (..., A, H); all inactive -> 0
+        mixed = torch.einsum("...ah,...aw->...hw", weights, msgs)  # (..., H, W)
+        wv = self.v_proj.weight.view(H, dh, W)
+        heads = torch.einsum("...hw,hdw->...hd", mixed, wv)  # (..., H, dh)
+        # softmax weights sum to 1 over the ants, so each head gets v_proj's bias once (0 if none active)
+        heads = heads + self.v_proj.bias.view(H, dh) * weights.sum(-2)[..., None]
+        return self.out_proj(heads.reshape(*lead, W)), weights.mean(-1)
+
+
+class MeanPool(nn.Module):
+    """CommNet's mean over the active ants."""
+
+    def forward(self, msgs: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        m = mask.to(msgs.dtype)
+        weights = m / m.sum(-1, keepdim=True).clamp_min(1)  # (..., A)
+        return (weights[..., None] * msgs).sum(-2), weights
+
+
+class MaxPool(nn.Module):
+    """Feature-wise max over the active ants; the weight of an ant is its share of the maxima."""
+
+    def forward(self, msgs: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        masked = msgs.masked_fill(~mask[..., None], float("-inf"))
+        pooled = masked.amax(-2)  # (..., W)
+        argmax_share = (masked == pooled[..., None, :]).to(msgs.dtype).mean(-1)  # (..., A)
+        return torch.where(mask.any(-1, keepdim=True), pooled, 0.0), argmax_share * mask
+
+
+class NoPool(nn.Module):
+    """No communication: each ant keeps its own message (returned per ant, (..., A, W))."""
+
+    def forward(self, msgs: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return msgs, mask.to(msgs.dtype)
+
+
+def make_pooling(name: str, width: int, heads: int) -> nn.Module:
+    """Build a pooling by name: one of POOLINGS."""
+    if name == "attention":
+        return AttentionPool(width, heads)
+    if name == "mean":
+        return MeanPool()
+    if name == "max":
+        return MaxPool()
+    if name == "none":
+        return NoPool()
+    raise ValueError(f"pooling {name!r} is unknown; choose one of {', '.join(POOLINGS)}.")

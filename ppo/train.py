@@ -1,0 +1,229 @@
+"""Training: rsl-rl's OnPolicyRunner and PPO on HiveEnv, with our models, checkpoints and metrics.
+
+Run folder ``<logdir>/<run>/``: TensorBoard events, ``metrics.jsonl`` (one JSON object per
+iteration, read by the plots), ``model_<it>.pt`` every save_interval iterations and at the
+end, ``latest.pt`` (the newest of them), ``config.json`` and ``command.txt``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Annotated
+
+import torch
+import tyro
+from rsl_rl.runners import OnPolicyRunner
+
+from nets.config import ModelConfig
+from ppo.checkpoint import FORMAT, CheckpointError, configs, load_checkpoint, save_atomic
+from ppo.config import PPOConfig, runner_dict
+from sim.config import ConfigError, SimConfig
+from sim.env import HiveEnv
+
+TRAIN_SEED_LIMIT = 1_000_000
+"""Training level seeds are below this; evaluation seeds lie above it (eval.protocol)."""
+
+
+@dataclass
+class TrainArgs:
+    """Train a model with PPO (rsl-rl) and write checkpoints, TensorBoard logs and metrics."""
+
+    net: Annotated[ModelConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=ModelConfig)
+    """The model (flags --model, --pooling, --width, ...)."""
+    ants: str = "5"
+    """Ants per world: a number (5) or a range (3-8: each world draws its team size)."""
+    worlds: int = 256
+    """B, worlds stepped together."""
+    iterations: int = 20
+    """Total PPO iterations of the run (a resumed run continues up to this count)."""
+    seed: int = 0
+    """Seed of the networks, the action noise and the training levels (0 .. 999999)."""
+    device: str = "cpu"
+    """Torch device (under torchrun each rank takes cuda:LOCAL_RANK)."""
+    run: str = "hive"
+    """Run name: the folder under --logdir."""
+    logdir: str = "logs"
+    """Where run folders go."""
+    resume: bool = False
+    """Continue the run from its latest.pt (configs come from the checkpoint)."""
+    compile: bool = True
+    """Compile the simulation step (about 2 min the first time on 2 cores, cached after)."""
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    """PPO settings."""
+    sim: SimConfig = field(default_factory=SimConfig)
+    """World configuration (--ants sets its num_ants / min_active_ants)."""
+
+
+def parse_ants(spec: str) -> tuple[int, int | None]:
+    """'5' -> (5, None); '3-8' -> (8, 3): slots, and the smallest team size (None: all active)."""
+    try:
+        parts = [int(p) for p in str(spec).split("-")]
+    except ValueError:
+        parts = []
+    if len(parts) == 1 and parts[0] >= 1:
+        return parts[0], None
+    if len(parts) == 2 and 1 <= parts[0] <= parts[1]:
+        return parts[1], parts[0]
+    raise ConfigError(f"--ants {spec!r} is invalid: give a team size (5) or a range lo-hi with 1 <= lo <= hi (3-8).")
+
+
+def _rank() -> tuple[int, int, int]:
+    """(world size, global rank, local rank) as torchrun sets them."""
+    return int(os.getenv("WORLD_SIZE", "1")), int(os.getenv("RANK", "0")), int(os.getenv("LOCAL_RANK", "0"))
+
+
+class _StopRequested(Exception):
+    pass
+
+
+class HiveRunner(OnPolicyRunner):
+    """rsl-rl's runner, saving atomically with our configs inside, plus a metrics file."""
+
+    def __init__(self, env: HiveEnv, info: dict, run_dir: Path | None, device: str,
+                 env_steps: int = 0, wall_s: float = 0.0):
+        self.info = info
+        self.env_steps, self.wall_s = env_steps, wall_s
+        model, ppo = ModelConfig(**info["model"]), PPOConfig(**info["ppo"])
+        super().__init__(env, runner_dict(model, ppo, info["run"]), log_dir=str(run_dir) if run_dir else None,
+                         device=device)
+        self.run_dir = run_dir
+        self.stop_requested = False
+        self._last_totals = env.totals.cpu().clone()
+        self._last_time = time.perf_counter()
+        self.iteration_callbacks.append(HiveRunner._record)
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        saved = self.alg.save()
+        saved["iter"] = self.current_learning_iteration
+        saved["infos"] = {"hive": {**self.info, "format": FORMAT, "iteration": self.current_learning_iteration,
+                                   "env_steps": self.env_steps, "wall_s": self.wall_s}}
+        save_atomic(saved, path)
+        latest = Path(path).with_name("latest.pt")
+        if Path(path) != latest:
+            tmp = latest.with_name(".latest.pt.link")
+            tmp.unlink(missing_ok=True)
+            os.link(path, tmp)
+            os.replace(tmp, latest)
+
+    def _record(self, it: int, loss_dict: dict, stats_dict: dict) -> None:
+        """After each update: append one metrics row; stop here if Ctrl-C asked to."""
+        now = time.perf_counter()
+        totals = self.env.totals.cpu().clone()  # .cpu() of a CPU tensor is the same tensor
+        d = dict(zip(HiveEnv.TOTALS, (totals - self._last_totals).tolist()))
+        dt = now - self._last_time
+        self._last_totals, self._last_time = totals, now
+        self.env_steps += int(d["env_steps"])
+        self.wall_s += dt
+        if self.run_dir is not None and _rank()[1] == 0:
+            episodes = d["episodes"]
+            row = {
+                "iteration": it, "env_steps": self.env_steps, "wall_s": round(self.wall_s, 3),
+                "reward_per_step": d["reward"] / max(d["env_steps"], 1),
+                "episodes": int(episodes),
+                "success_rate": d["successes"] / episodes if episodes else None,
+                "episode_length": d["episode_steps"] / episodes if episodes else None,
+                "env_steps_per_s": d["env_steps"] / dt,
+                **{f"loss_{k}": v for k, v in loss_dict.items()},
+                "learning_rate": stats_dict.get("Optimizer/learning_rate"),
+                "policy_std": stats_dict.get("Model/mean_policy_std"),
+            }
+            with open(self.run_dir / "metrics.jsonl", "a") as f:
+                f.write(json.dumps(row) + "\n")
+        if self.stop_requested:
+            raise _StopRequested
+
+
+def _prune_metrics(path: Path, last_iteration: int) -> None:
+    """Drop metric rows past the checkpoint being resumed (written after it, then lost)."""
+    if path.is_file():
+        rows = [r for r in path.read_text().splitlines() if r and json.loads(r)["iteration"] <= last_iteration]
+        path.write_text("".join(r + "\n" for r in rows))
+
+
+def train(args: TrainArgs) -> Path:
+    """Run (or continue) one training run; return its folder."""
+    world_size, rank, local_rank = _rank()
+    device = f"cuda:{local_rank}" if world_size > 1 else args.device
+    if torch.device(device).type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"--device {device} was asked for, but this machine has no CUDA device; use --device cpu.")
+    if args.worlds < 1 or args.iterations < 1:
+        raise ConfigError(f"--worlds ({args.worlds}) and --iterations ({args.iterations}) must be >= 1.")
+    if not 0 <= args.seed < TRAIN_SEED_LIMIT:
+        raise ConfigError(f"--seed {args.seed} is invalid: training seeds are 0 .. {TRAIN_SEED_LIMIT - 1} "
+                          f"(higher ones are kept for evaluation).")
+    if not args.run or "/" in args.run or args.run.startswith("."):
+        raise ConfigError(f"--run {args.run!r} is invalid: give a plain folder name.")
+    run_dir = Path(args.logdir) / args.run
+    latest = run_dir / "latest.pt"
+
+    ckpt = None
+    if args.resume:
+        if not latest.is_file():
+            raise CheckpointError(f"--resume: run {args.run!r} has no checkpoint at {latest}; start it without --resume.")
+        ckpt = load_checkpoint(latest)
+        info = dict(ckpt["infos"]["hive"])
+        configs(ckpt)  # validates what was stored
+    else:
+        if latest.exists():
+            raise ConfigError(f"run {args.run!r} already has a checkpoint ({latest}); pass --resume to continue it "
+                              f"or choose another --run.")
+        num_ants, min_active = parse_ants(args.ants)
+        sim = args.sim.replace(num_ants=num_ants, min_active_ants=min_active, seed=args.seed)
+        info = {"run": args.run, "model": args.net.to_dict(), "ppo": args.ppo.to_dict(), "sim": asdict(sim),
+                "num_ants": num_ants, "ants": args.ants, "worlds": args.worlds, "seed": args.seed}
+
+    _, _, sim = configs({"infos": {"hive": info}})
+    done_iterations = 0 if ckpt is None else ckpt["iter"] + 1
+    remaining = args.iterations - done_iterations
+    if remaining <= 0:
+        print(f"run {args.run!r} already has {done_iterations} iterations (asked for {args.iterations}); "
+              f"nothing to do. Raise --iterations to train further.")
+        return run_dir
+
+    torch.manual_seed(info["seed"] * 1000 + rank + 7919 * done_iterations)
+    B = info["worlds"]
+    # fresh levels after a resume and on every rank: world ids never repeat within a run
+    env = HiveEnv(sim, B, device=device, compile=args.compile,
+                  world_offset=(done_iterations * world_size + rank) * B)
+    is_main = rank == 0
+    if is_main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "config.json").write_text(json.dumps({**info, "iterations": args.iterations}, indent=2) + "\n")
+        with open(run_dir / "command.txt", "a") as f:
+            f.write(" ".join(["python", *sys.argv]) + "\n")
+    runner = HiveRunner(env, info, run_dir if is_main else None, device,
+                        env_steps=0 if ckpt is None else info["env_steps"],
+                        wall_s=0.0 if ckpt is None else info["wall_s"])
+    if ckpt is not None:
+        runner.alg.load(ckpt, None, strict=True)
+        runner.current_learning_iteration = ckpt["iter"]
+        if is_main:
+            _prune_metrics(run_dir / "metrics.jsonl", ckpt["iter"])
+        print(f"resuming run {args.run!r} after iteration {ckpt['iter']} ({info['env_steps']:,} env-steps so far)")
+
+    def on_sigint(signum, frame):
+        runner.stop_requested = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        print("\nCtrl-C: finishing this iteration, then saving (press again to stop without saving).", flush=True)
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        runner.learn(remaining, init_at_random_ep_len=ckpt is None)
+    except _StopRequested:
+        path = run_dir / f"model_{runner.current_learning_iteration}.pt"
+        if is_main:
+            runner.save(str(path))
+            print(f"stopped after iteration {runner.current_learning_iteration}; saved {path}. "
+                  f"Continue with the same command and --resume.")
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if is_main:
+        print(f"run {args.run!r}: {runner.env_steps:,} env-steps in {runner.wall_s:.0f} s; checkpoint {latest}, "
+              f"metrics {run_dir / 'metrics.jsonl'}, TensorBoard logs in {run_dir}")
+    return run_dir

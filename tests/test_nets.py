@@ -1,0 +1,166 @@
+"""The models: what PPO relies on (masks, log-probs, shapes) and the symmetries HIVE claims."""
+
+import math
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from nets.config import ModelConfig
+from nets.pooling import AttentionPool
+from ppo.checkpoint import build_models
+from sim.config import ConfigError
+
+D = 70
+
+
+def make_obs(B, A, seed=0, inactive=()):
+    g = torch.Generator().manual_seed(seed)
+    mask = torch.ones(B, A, dtype=torch.bool)
+    for b, a in inactive:
+        mask[b, a] = False
+    return TensorDict({"ants": torch.randn(B, A, D, generator=g), "mask": mask}, batch_size=[B])
+
+
+def models(model="hive", pooling="attention", A=5, seed=0, **kw):
+    torch.manual_seed(seed)
+    return build_models(ModelConfig(model=model, pooling=pooling, **kw), A, D)
+
+
+HIVE_VARIANTS = [("hive", p) for p in ("attention", "mean", "max", "none")] + [("hive-lstm", "attention")]
+
+
+def test_attention_pool_equals_torch_multihead_attention():
+    W, H, B, A = 32, 4, 3, 6
+    torch.manual_seed(0)
+    pool = AttentionPool(W, H)
+    ref = torch.nn.MultiheadAttention(W, H, batch_first=True)
+    with torch.no_grad():  # ref's query projection is the identity, so its query is pool.query itself
+        ref.in_proj_weight.copy_(torch.cat([torch.eye(W), pool.k_proj.weight, pool.v_proj.weight]))
+        ref.in_proj_bias.copy_(torch.cat([torch.zeros(W), pool.k_proj.bias, pool.v_proj.bias]))
+        ref.out_proj.weight.copy_(pool.out_proj.weight)
+        ref.out_proj.bias.copy_(pool.out_proj.bias)
+    msgs = torch.randn(B, A, W)
+    mask = torch.rand(B, A) > 0.4
+    mask[:, 0] = True
+    got, weights = pool(msgs, mask)
+    want, want_w = ref(pool.query.expand(B, 1, W), msgs, msgs, key_padding_mask=~mask)
+    torch.testing.assert_close(got, want[:, 0], atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(weights, want_w[:, 0], atol=1e-6, rtol=1e-5)  # averaged over heads, like torch
+    assert torch.all(weights[~mask] == 0)
+
+
+def rollout(model, seq):
+    """Outputs of a fresh episode fed the observations in ``seq`` (recurrent state carried)."""
+    model.reset()
+    return [model(o) for o in seq]
+
+
+@pytest.mark.parametrize("model,pooling", HIVE_VARIANTS)
+def test_permuting_ants_permutes_actions_and_keeps_the_value(model, pooling):
+    actor, critic = models(model, pooling)
+    obs = [make_obs(4, 5, seed=s, inactive=[(1, 2)]) for s in range(3)]
+    perm = torch.tensor([3, 0, 4, 1, 2])
+    pobs = [TensorDict({"ants": o["ants"][:, perm], "mask": o["mask"][:, perm]}, batch_size=[4]) for o in obs]
+    # three steps, so the recurrent model's later actions depend on the earlier commands
+    for a, pa in zip(rollout(actor, obs), rollout(actor, pobs)):
+        torch.testing.assert_close(pa.view(4, 5, 3), a.view(4, 5, 3)[:, perm], atol=1e-5, rtol=1e-4)
+    for v, pv in zip(rollout(critic, obs), rollout(critic, pobs)):
+        torch.testing.assert_close(pv, v, atol=1e-5, rtol=1e-4)
+
+
+@pytest.mark.parametrize("model,pooling", HIVE_VARIANTS)
+def test_inactive_ants_change_nothing(model, pooling):
+    actor, critic = models(model, pooling)
+    obs = make_obs(3, 5, inactive=[(0, 1), (2, 4), (2, 0)])
+    other = obs.clone()
+    other["ants"][~obs["mask"]] = torch.randn(3, D) * 5
+    actions = torch.randn(3, 15)
+    out = []
+    for o in (obs, other):
+        actor.reset(), critic.reset()
+        actor(o), critic(o)  # a first step, so the recurrent model's command carries the change too
+        actor(o, stochastic_output=True)
+        out.append((actor.output_mean.view(3, 5, 3)[o["mask"]], critic(o), actor.get_output_log_prob(actions),
+                    actor.output_entropy))
+    for x, y in zip(*out):
+        torch.testing.assert_close(x, y)
+
+
+def test_recurrent_ants_act_on_the_previous_command():
+    actor, _ = models("hive-lstm")
+    obs = make_obs(2, 5)
+    other = obs.clone()
+    other["ants"][:, 1:] += 1.0  # change every ant but ant 0
+    first = [actor.reset() or actor(o).view(2, 5, 3)[:, 0] for o in (obs, other)]
+    torch.testing.assert_close(first[0], first[1])  # step 0: ant 0 saw only its own observation
+    second = []
+    for o in (obs, other):
+        actor.reset()
+        actor(o)
+        second.append(actor(obs).view(2, 5, 3)[:, 0])
+    assert not torch.allclose(second[0], second[1])  # step 1: the team's step-0 messages reached it
+
+
+def test_log_prob_and_entropy_count_active_ants_only():
+    actor, _ = models()
+    obs = make_obs(2, 5, inactive=[(1, 3), (1, 4)])
+    actions = actor(obs, stochastic_output=True)
+    mean, std = actor.output_mean.view(2, 5, 3), actor.output_std.view(2, 5, 3)
+    normal = torch.distributions.Normal(mean, std)
+    want = (normal.log_prob(actions.view(2, 5, 3)).sum(-1) * obs["mask"]).sum(-1)
+    torch.testing.assert_close(actor.get_output_log_prob(actions), want)
+    per_ant = normal.entropy().sum(-1)[0, 0]
+    torch.testing.assert_close(actor.output_entropy, per_ant * torch.tensor([5.0, 3.0]))
+    assert actor.distribution.log_std.shape == (3,)  # one std per action dimension, shared by ants
+    old = actor.output_distribution_params
+    assert torch.allclose(actor.get_kl_divergence(old, old), torch.zeros(2), atol=1e-6)
+
+
+@pytest.mark.parametrize("model", ["hive", "hive-lstm"])
+def test_a_five_ant_model_loads_and_acts_with_eight(model):
+    a5, c5 = models(model, A=5)
+    a8, c8 = models(model, A=8, seed=1)
+    count = lambda m: sum(p.numel() for p in m.parameters())
+    assert count(a5) == count(a8) and count(c5) == count(c8)
+    a8.load_state_dict(a5.state_dict())
+    c8.load_state_dict(c5.state_dict())
+    obs = make_obs(3, 8)
+    assert a8(obs, stochastic_output=True).shape == (3, 24) and c8(obs).shape == (3, 1)
+    # the first five ants of an 8-slot world with three inactive act as in a 5-ant world
+    obs8 = make_obs(3, 8, inactive=[(b, a) for b in range(3) for a in (5, 6, 7)])
+    obs5 = TensorDict({"ants": obs8["ants"][:, :5], "mask": obs8["mask"][:, :5]}, batch_size=[3])
+    a5.reset(), a8.reset()
+    torch.testing.assert_close(a8(obs8).view(3, 8, 3)[:, :5], a5(obs5).view(3, 5, 3), atol=1e-5, rtol=1e-5)
+
+
+def test_mlp_baseline_is_tied_to_its_team_size():
+    actor, critic = models("mlp", A=5)
+    assert actor(make_obs(2, 5)).shape == (2, 15)
+    with pytest.raises(ValueError, match="built for 5 ants and cannot run with 8"):
+        actor(make_obs(2, 8))
+    obs = make_obs(2, 5, inactive=[(0, 2)])
+    other = obs.clone()
+    other["ants"][0, 2] += 3.0
+    torch.testing.assert_close(critic(obs), critic(other))
+    width = 5 * 128
+    assert actor.net[0].out_features == width and sum(isinstance(m, torch.nn.Linear) for m in actor.net) == 4
+
+
+def test_a_world_with_no_active_ant_gives_finite_outputs_and_gradients():
+    actor, critic = models()
+    obs = make_obs(2, 5, inactive=[(0, a) for a in range(5)])
+    actions = actor(obs, stochastic_output=True)
+    loss = actor.get_output_log_prob(actions).sum() + critic(obs).sum()
+    loss.backward()
+    assert torch.isfinite(loss)
+    assert all(torch.isfinite(p.grad).all() for p in actor.parameters() if p.grad is not None)
+
+
+def test_bad_model_settings_are_one_clear_error():
+    with pytest.raises(ConfigError, match="ModelConfig.pooling = 'sum' is invalid"):
+        ModelConfig(pooling="sum")
+    with pytest.raises(ConfigError, match="recurrent model needs a team command"):
+        ModelConfig(model="hive-lstm", pooling="none")
+    with pytest.raises(ConfigError, match="multiple of heads"):
+        ModelConfig(width=100, heads=8)

@@ -1,0 +1,97 @@
+"""`hive.py train` through the real CLI: it learns something, saves, resumes, stops cleanly."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+import hive
+from ppo.checkpoint import load_checkpoint, load_policy
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY = ["--worlds", "8", "--no-compile", "--ppo.steps-per-env", "4", "--ppo.epochs", "2", "--ppo.minibatches", "2",
+        "--ppo.save-interval", "1", "--width", "16", "--heads", "2", "--sim.num-cubes", "1"]
+
+
+def train(tmp_path, *args):
+    cmd = [sys.executable, os.path.join(ROOT, "hive.py"), "train", "--logdir", str(tmp_path), *TINY, *args]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=300)
+
+
+def metrics(run_dir):
+    return [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_train_saves_resumes_and_continues_the_optimizer(tmp_path):
+    r = train(tmp_path, "--run", "t", "--iterations", "2", "--ants", "2-3", "--model", "hive-lstm")
+    assert r.returncode == 0, r.stderr[-2000:]
+    run = tmp_path / "t"
+    first, second = load_checkpoint(run / "model_0.pt"), load_checkpoint(run / "model_1.pt")
+    assert second["iter"] == 1 and load_checkpoint(run / "latest.pt")["iter"] == 1
+    changed = [k for k in first["actor_state_dict"] if not torch.equal(first["actor_state_dict"][k],
+                                                                       second["actor_state_dict"][k])]
+    assert "pool.query" in changed and "lstm.weight_ih_l0" in changed
+    info = second["infos"]["hive"]
+    assert info["sim"]["num_ants"] == 3 and info["sim"]["min_active_ants"] == 2 and info["env_steps"] == 2 * 8 * 4
+    actor, model, _ = load_policy(run / "latest.pt", num_ants=6)  # a 3-slot model acts with 6 ants
+    assert model.model == "hive-lstm" and model.width == 16
+
+    r = train(tmp_path, "--run", "t", "--iterations", "3", "--resume")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "resuming run 't' after iteration 1" in r.stdout
+    third = load_checkpoint(run / "latest.pt")
+    assert third["iter"] == 2 and third["infos"]["hive"]["env_steps"] == 3 * 8 * 4
+    steps = lambda c: max(int(s["step"]) for s in c["optimizer_state_dict"]["state"].values())
+    assert steps(second) == 2 * 2 * 2 and steps(third) == 3 * 2 * 2  # Adam's counters went on from the checkpoint
+    assert [m["iteration"] for m in metrics(run)] == [0, 1, 2]
+    assert all(m["env_steps_per_s"] > 0 and m["reward_per_step"] is not None for m in metrics(run))
+
+
+def test_ctrl_c_finishes_the_iteration_and_saves(tmp_path):
+    cmd = [sys.executable, os.path.join(ROOT, "hive.py"), "train", "--logdir", str(tmp_path), *TINY,
+           "--run", "c", "--iterations", "100000", "--ppo.save-interval", "1000"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    deadline = time.time() + 120
+    while not (tmp_path / "c" / "metrics.jsonl").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 0, err[-2000:]
+    assert "stopped after iteration" in out
+    saved = load_checkpoint(tmp_path / "c" / "latest.pt")
+    assert saved["iter"] == metrics(tmp_path / "c")[-1]["iteration"]
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--ants", "0"], "--ants '0' is invalid"),
+    (["--seed", "1000000"], "training seeds are 0 .. 999999"),
+    (["--resume", "--run", "none"], "has no checkpoint"),
+    (["--device", "cuda:0"], "no CUDA device"),
+])
+def test_bad_train_flags_are_one_sentence(tmp_path, capsys, argv, message):
+    if "cuda" in argv[-1] and torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    assert hive.main(["train", "--logdir", str(tmp_path), "--no-compile", *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.startswith("error: ") and err.count("\n") == 1
+
+
+def test_bad_model_flags_are_refused_while_parsing(capsys):
+    with pytest.raises(SystemExit) as e:  # tyro reports a dataclass's own check in its error box
+        hive.main(["train", "--pooling", "none", "--model", "hive-lstm"])
+    assert e.value.code == 2
+    err = " ".join(capsys.readouterr().err.replace("│", " ").split())
+    assert "ModelConfig.pooling = 'none' is invalid: the recurrent model needs a team command" in err
+
+
+def test_an_existing_run_is_not_overwritten(tmp_path):
+    run = tmp_path / "x"
+    run.mkdir()
+    (run / "latest.pt").write_bytes(b"precious")
+    assert hive.main(["train", "--logdir", str(tmp_path), "--run", "x", "--no-compile"]) == 2
+    assert (run / "latest.pt").read_bytes() == b"precious"
