@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow bench bench-table render demo clean
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train render demo clean
 
 setup: $(STAMP)
 
@@ -21,6 +21,10 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(PY) -m pytest -m slow
 
+# The learning check alone: HIVE learns an easy level (no obstacles, goal near) in minutes.
+test-learning: $(STAMP)
+	$(PY) -m pytest -m slow tests/test_learning.py -s
+
 # Benchmarks with timing on (pytest-benchmark), step and LiDAR alone.
 bench: $(STAMP)
 	$(PY) -m pytest tests/test_bench.py --benchmark-enable --benchmark-only -m "not slow"
@@ -28,6 +32,17 @@ bench: $(STAMP)
 # The README's throughput tables (compiled step; each line compiles once, cached after).
 bench-table: $(STAMP)
 	$(PY) scripts/bench_table.py --steps 30 --out results/bench_table.md
+
+# The README's training-speed table (hive.py bench --train for each model).
+bench-train: $(STAMP)
+	$(PY) scripts/bench_train_table.py --worlds 1024 --iterations 2 --out results/bench_train.md
+
+# The small default training run on the full-difficulty world (a few minutes); run it again
+# to continue it, or raise ITERATIONS.
+ITERATIONS ?= 30
+train: $(STAMP)
+	$(PY) hive.py train --run default --worlds 512 --iterations $(ITERATIONS) \
+		$$([ -f logs/default/latest.pt ] && echo --resume)
 
 render: $(STAMP)
 	$(PY) hive.py render --seed 0 --out results/world.png --rays

@@ -8,6 +8,7 @@ Examples:
     python hive.py train --model hive --pooling attention --ants 5 --worlds 1024 --iterations 200 --run hive
     python hive.py train --run hive --iterations 400 --resume
     python hive.py bench --train --worlds 1024 --ants 5 --model hive --json
+    python hive.py eval --ckpt logs/hive/latest.pt --ants 5,8 --episodes 1000 --json
 
 Every flag comes from a typed dataclass below (or `sim.config.SimConfig`, under `--sim.*`);
 `python hive.py CMD --help` lists them with their documentation.
@@ -93,6 +94,91 @@ class Bench:
     """--train: PPO settings."""
     sim: SimConfig = field(default_factory=SimConfig)
     """World configuration."""
+
+
+@dataclass
+class Eval:
+    """The paper's protocol: one greedy episode of up to 1000 steps in each of --episodes
+    parallel worlds, on held-out levels; success rate, worlds completed, average time left."""
+
+    ckpt: str
+    """Checkpoint written by `hive.py train` (a run's latest.pt or model_<it>.pt)."""
+    ants: str = ""
+    """Team size(s): 8, a range 1-16 or a list 5,8 (default: as trained)."""
+    episodes: int = 1000
+    """n, episodes (= worlds, run in parallel)."""
+    seed: int = 5
+    """Evaluation seed (the paper's is 5); it plays levels no training seed can produce."""
+    device: str = "cpu"
+    """Torch device."""
+    compile: bool = True
+    """Compile the simulation step (about 2 min the first time on 2 cores, cached after)."""
+    json: bool = False
+    """Print one JSON object (with several team sizes: {"by_ants": [...]})."""
+    out: str | None = None
+    """Write per-episode results (JSON lines) here; with several team sizes, one file each,
+    named <stem>_ants<A><suffix>."""
+    barriers: int | None = None
+    """Barrier slots (default: as trained, 0 to 3); each level draws up to this many."""
+    min_barriers: int | None = None
+    """Fewest barriers a level gets (default: as trained)."""
+    cubes: int | None = None
+    """Movable cubes (default: as trained, 5)."""
+
+
+def parse_team_sizes(spec: str) -> list[int]:
+    """'8' -> [8]; '1-4' -> [1, 2, 3, 4]; '5,8' -> [5, 8]."""
+    sizes: list[int] = []
+    try:
+        for part in spec.split(","):
+            lo, _, hi = part.partition("-")
+            sizes += list(range(int(lo), int(hi or lo) + 1))
+    except ValueError:
+        sizes = []
+    if not sizes or min(sizes) < 1:
+        raise ConfigError(f"--ants {spec!r} is invalid: give a team size (8), a range (1-16) or a list (5,8), "
+                          f"all >= 1.")
+    return sizes
+
+
+def run_eval(args: Eval) -> dict:
+    from eval.protocol import eval_level_seed, run_episodes, summarize, write_rows
+    from ppo.checkpoint import load_checkpoint, load_policy
+
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes ({args.episodes}) must be >= 1.")
+    if args.seed < 0:
+        raise ConfigError(f"--seed ({args.seed}) must be >= 0.")
+    trained_ants = load_checkpoint(args.ckpt)["infos"]["hive"]["num_ants"]
+    sizes = parse_team_sizes(args.ants) if args.ants else [trained_ants]
+    results = []
+    for A in sizes:
+        actor, model, trained_sim = load_policy(args.ckpt, A, args.device)
+        changes = {"num_ants": A, "min_active_ants": None, "seed": eval_level_seed(args.seed)}
+        if args.barriers is not None:
+            changes.update(max_barriers=args.barriers, min_barriers=min(trained_sim.min_barriers, args.barriers))
+        if args.min_barriers is not None:
+            changes["min_barriers"] = args.min_barriers
+        if args.cubes is not None:
+            changes["num_cubes"] = args.cubes
+        sim = trained_sim.replace(**changes)
+        ep = run_episodes(actor, sim, args.episodes, args.device, args.compile, progress=not args.json)
+        r = {"ants": A, "model": model.model, "pooling": model.pooling, "seed": args.seed, **summarize(ep, sim.max_steps)}
+        results.append(r)
+        if args.out:
+            path = args.out
+            if len(sizes) > 1:
+                stem, dot, suffix = args.out.rpartition(".")
+                path = f"{stem}_ants{A}.{suffix}" if dot else f"{args.out}_ants{A}"
+            write_rows(path, ep.to_rows())
+        if not args.json:
+            print(f"{model.model} ({model.pooling}), {A} ants, seed {args.seed}: success {r['success_rate']:.3f} "
+                  f"({r['completed']} / {r['episodes']}), avg. time left {r['avg_time_left']:.4f}, "
+                  f"final distance {r['mean_final_distance']:.2f}, progress {r['mean_progress']:.3f}")
+    out = results[0] if len(results) == 1 else {"by_ants": results}
+    if args.json:
+        print(json.dumps(out))
+    return out
 
 
 def run_render(args: Render) -> None:
@@ -196,7 +282,8 @@ def run_train(args: TrainArgs) -> None:
     train(args)
 
 
-COMMANDS = {"render": (Render, run_render), "bench": (Bench, run_bench), "train": (TrainArgs, run_train)}
+COMMANDS = {"render": (Render, run_render), "bench": (Bench, run_bench), "train": (TrainArgs, run_train),
+            "eval": (Eval, run_eval)}
 
 
 def main(argv: list[str] | None = None) -> int:

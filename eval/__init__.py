@@ -1,0 +1,1 @@
+"""Evaluation: the paper's protocol on held-out levels, any team size."""

@@ -1,0 +1,93 @@
+"""The paper's evaluation protocol (their infer.py): n worlds in parallel, each running one
+episode of up to max_steps (1000) steps with greedy actions on held-out levels.
+
+A world succeeds the first time its MacGuffin's centre enters the goal; its time left is
+(max_steps - steps taken) / max_steps. Reported: success rate, worlds completed (k / n),
+average time left over the successful worlds, mean final distance and progress.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from ppo.train import TRAIN_SEED_LIMIT
+from sim.config import SimConfig
+from sim.env import HiveEnv
+
+EVAL_SEED_BASE = TRAIN_SEED_LIMIT
+"""Evaluation seed s plays the levels of seed EVAL_SEED_BASE + s; training seeds lie below it."""
+
+
+def eval_level_seed(seed: int) -> int:
+    """The level seed evaluation seed ``seed`` plays: never one a training run can use."""
+    if seed < 0:
+        raise ValueError(f"evaluation seed {seed} is invalid: it must be >= 0.")
+    return EVAL_SEED_BASE + seed
+
+
+@dataclass(frozen=True)
+class Episodes:
+    """Per-world outcome of the first episode. Every field has shape (n,)."""
+
+    success: torch.Tensor  # bool, reached the goal within max_steps
+    steps: torch.Tensor  # int64, steps the episode took (max_steps when it timed out)
+    final_distance: torch.Tensor  # float, MacGuffin-to-goal distance at its end
+    progress: torch.Tensor  # float, 1 - d_end / d_0
+
+    def to_rows(self) -> list[dict]:
+        return [{"world": i, "success": bool(s), "steps": int(n), "final_distance": float(d), "progress": float(p)}
+                for i, (s, n, d, p) in enumerate(zip(self.success.tolist(), self.steps.tolist(),
+                                                     self.final_distance.tolist(), self.progress.tolist()))]
+
+
+def summarize(ep: Episodes, max_steps: int) -> dict:
+    """The paper's numbers from per-world outcomes."""
+    n = int(ep.success.numel())
+    k = int(ep.success.sum())
+    time_left = (max_steps - ep.steps.float()) / max_steps
+    return {
+        "success_rate": k / n if n else 0.0,
+        "completed": k,
+        "episodes": n,
+        "avg_time_left": float(time_left[ep.success].mean()) if k else 0.0,
+        "mean_final_distance": float(ep.final_distance.float().mean()) if n else 0.0,
+        "mean_progress": float(ep.progress.float().mean()) if n else 0.0,
+    }
+
+
+@torch.inference_mode()
+def run_episodes(actor, sim: SimConfig, episodes: int, device: str | torch.device = "cpu", compile: bool = False,
+                 progress: bool = True) -> Episodes:
+    """Play one greedy episode in each of ``episodes`` parallel worlds (sim already set to
+    the evaluation levels, team size and conditions)."""
+    env = HiveEnv(sim, episodes, device=device, compile=compile)
+    n, T = episodes, sim.max_steps
+    start_dist = env.sim.state.level.start_dist.clone()
+    open_ = torch.ones(n, dtype=torch.bool, device=env.device)  # first episode still running
+    success = torch.zeros(n, dtype=torch.bool, device=env.device)
+    steps = torch.full((n,), T, dtype=torch.long, device=env.device)
+    prog = torch.zeros(n, device=env.device)
+    actor.reset()
+    obs = env.get_observations()
+    for _ in tqdm(range(T), desc=f"eval {n} episodes x {sim.num_ants} ants", disable=not progress, unit="step"):
+        out = env.sim.step(actor(obs).view(n, sim.num_ants, 3))
+        obs = env.get_observations()
+        ended = open_ & out.done
+        success |= ended & out.terminated
+        steps = torch.where(ended, out.episode_length, steps)
+        prog = torch.where(ended, out.final_progress, prog)
+        open_ &= ~out.done
+        actor.reset(out.done)
+    return Episodes(success=success.cpu(), steps=steps.cpu(), final_distance=(start_dist * (1 - prog)).cpu(),
+                    progress=prog.cpu())
+
+
+def write_rows(path: str | Path, rows: list[dict]) -> None:
+    """Per-episode results as JSON lines."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text("".join(json.dumps(r) + "\n" for r in rows))

@@ -1,0 +1,83 @@
+"""The evaluation protocol: metrics on hand-made records, determinism, held-out seeds, errors."""
+
+import json
+
+import pytest
+import torch
+
+import hive
+from eval.protocol import EVAL_SEED_BASE, Episodes, eval_level_seed, summarize
+from ppo.train import TRAIN_SEED_LIMIT, TrainArgs, train
+from ppo.config import PPOConfig
+from nets.config import ModelConfig
+from sim.config import SimConfig
+
+FAST = ["--no-compile", "--episodes", "6", "--json"]
+
+
+@pytest.fixture(scope="module")
+def ckpts(tmp_path_factory):
+    """Tiny trained HIVE and MLP checkpoints (one iteration each), on a quick world."""
+    root = tmp_path_factory.mktemp("runs")
+    sim = SimConfig(num_cubes=1, max_barriers=1, max_steps=40)
+    out = {}
+    for model in ("hive", "mlp"):
+        train(TrainArgs(net=ModelConfig(model=model, width=16, heads=2, mlp_width_per_ant=8), ants="3", worlds=4,
+                        iterations=1, run=model, logdir=str(root), compile=False,
+                        ppo=PPOConfig(steps_per_env=2, epochs=1, minibatches=1), sim=sim))
+        out[model] = str(root / model / "latest.pt")
+    return out
+
+
+def test_summary_of_hand_made_episodes():
+    ep = Episodes(success=torch.tensor([True, False, True, False]), steps=torch.tensor([200, 1000, 600, 1000]),
+                  final_distance=torch.tensor([0.5, 10.0, 1.0, 20.0]), progress=torch.tensor([1.0, 0.5, 0.9, 0.0]))
+    s = summarize(ep, 1000)
+    assert s["success_rate"] == 0.5 and s["completed"] == 2 and s["episodes"] == 4
+    assert s["avg_time_left"] == pytest.approx((0.8 + 0.4) / 2)  # over successful episodes only
+    assert s["mean_final_distance"] == pytest.approx(7.875) and s["mean_progress"] == pytest.approx(0.6)
+    none = Episodes(success=torch.zeros(2, dtype=torch.bool), steps=torch.full((2,), 1000),
+                    final_distance=torch.ones(2), progress=torch.zeros(2))
+    assert summarize(none, 1000)["avg_time_left"] == 0.0
+
+
+def test_eval_seeds_never_overlap_training_seeds():
+    assert eval_level_seed(0) == EVAL_SEED_BASE >= TRAIN_SEED_LIMIT
+    assert hive.main(["train", "--seed", str(TRAIN_SEED_LIMIT), "--no-compile"]) == 2  # training refuses it
+
+
+def test_eval_is_deterministic_and_counts_each_world_once(ckpts, capsys, tmp_path):
+    rows = tmp_path / "ep.jsonl"
+    runs = []
+    for _ in range(2):
+        hive.main(["eval", "--ckpt", ckpts["hive"], *FAST, "--out", str(rows)])
+        runs.append(json.loads(capsys.readouterr().out.strip().splitlines()[-1]))
+    assert runs[0] == runs[1] and runs[0]["episodes"] == 6 and runs[0]["ants"] == 3
+    per_episode = [json.loads(line) for line in rows.read_text().splitlines()]
+    assert len(per_episode) == 6 and sum(r["success"] for r in per_episode) == runs[0]["completed"]
+    assert all(1 <= r["steps"] <= 40 for r in per_episode)  # the first episode only, within max_steps
+
+
+def test_team_size_list_and_conditions(ckpts, capsys):
+    assert hive.main(["eval", "--ckpt", ckpts["hive"], *FAST, "--ants", "2-3,5", "--barriers", "0",
+                      "--cubes", "0"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert [r["ants"] for r in out["by_ants"]] == [2, 3, 5]
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["--ants", "4"], "joint MLP baseline trained with 3 ants; it cannot run with 4"),
+    (["--ants", "0"], "--ants '0' is invalid"),
+])
+def test_mlp_at_another_team_size_is_a_clear_error(ckpts, capsys, argv, message):
+    assert hive.main(["eval", "--ckpt", ckpts["mlp"], *FAST, *argv]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_missing_and_truncated_checkpoints(ckpts, capsys, tmp_path):
+    assert hive.main(["eval", "--ckpt", str(tmp_path / "nope.pt"), *FAST]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    cut = tmp_path / "cut.pt"
+    cut.write_bytes(open(ckpts["hive"], "rb").read()[:1000])
+    assert hive.main(["eval", "--ckpt", str(cut), *FAST]) == 2
+    assert "truncated or not a torch file" in capsys.readouterr().err
