@@ -41,13 +41,14 @@ class AttentionPool(nn.Module):
         wk = self.k_proj.weight.view(H, dh, W)
         score_w = torch.einsum("hd,hdw->wh", q, wk) * dh ** -0.5  # (W, H)
         score_b = (q * self.k_proj.bias.view(H, dh)).sum(-1) * dh ** -0.5  # (H,)
-        scores = msgs @ score_w + score_b  # (..., A, H)
+        dt = msgs.dtype  # einsum is not on autocast's list: keep every operand in the messages' dtype
+        scores = msgs @ score_w.to(dt) + score_b.to(dt)  # (..., A, H)
         # a finite fill keeps the backward pass free of NaN when a world has no active ant
         scores = scores.masked_fill(~mask[..., None], -1e9)
         weights = torch.softmax(scores, dim=-2) * mask[..., None]  # (..., A, H); all inactive -> 0
-        mixed = torch.einsum("...ah,...aw->...hw", weights, msgs)  # (..., H, W)
+        mixed = torch.einsum("...ah,...aw->...hw", weights.to(dt), msgs)  # (..., H, W)
         wv = self.v_proj.weight.view(H, dh, W)
-        heads = torch.einsum("...hw,hdw->...hd", mixed, wv)  # (..., H, dh)
+        heads = torch.einsum("...hw,hdw->...hd", mixed, wv.to(dt))  # (..., H, dh)
         # softmax weights sum to 1 over the ants, so each head gets v_proj's bias once (0 if none active)
         heads = heads + self.v_proj.bias.view(H, dh) * weights.sum(-2)[..., None]
         return self.out_proj(heads.reshape(*lead, W)), weights.mean(-1)

@@ -164,3 +164,18 @@ def test_bad_model_settings_are_one_clear_error():
         ModelConfig(model="hive-lstm", pooling="none")
     with pytest.raises(ConfigError, match="multiple of heads"):
         ModelConfig(width=100, heads=8)
+
+
+@pytest.mark.parametrize("model", ["hive", "hive-lstm", "mlp"])
+def test_bf16_models_train_and_stay_close_to_fp32(model):
+    a32, _ = models(model)
+    a16, _ = models(model, bf16=True)
+    a16.load_state_dict(a32.state_dict())
+    obs = make_obs(4, 5, inactive=[(2, 1)])
+    for _ in range(2):  # the recurrent model's second step uses the LSTM's command
+        m32, m16 = a32(obs), a16(obs)
+        assert m16.dtype == torch.float32
+        torch.testing.assert_close(m16, m32, atol=0.02, rtol=0.05)
+    a16(obs, stochastic_output=True)
+    a16.get_output_log_prob(torch.zeros(4, 15)).sum().backward()
+    assert a16.encoder[0].weight.grad is not None and torch.isfinite(a16.encoder[0].weight.grad).all()
