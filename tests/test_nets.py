@@ -178,4 +178,5 @@ def test_bf16_models_train_and_stay_close_to_fp32(model):
         torch.testing.assert_close(m16, m32, atol=0.02, rtol=0.05)
     a16(obs, stochastic_output=True)
     a16.get_output_log_prob(torch.zeros(4, 15)).sum().backward()
-    assert a16.encoder[0].weight.grad is not None and torch.isfinite(a16.encoder[0].weight.grad).all()
+    grads = [p.grad for p in a16.parameters()]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads)  # every layer trains under bf16
