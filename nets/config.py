@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 from typing import Literal
 
 from nets.pooling import POOLINGS
-from sim.config import ConfigError
+from sim.config import require
 
 MODELS = ("hive", "hive-lstm", "mlp")
 
@@ -36,8 +36,7 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         def need(ok: bool, name: str, rule: str) -> None:
-            if not ok:
-                raise ConfigError(f"ModelConfig.{name} = {getattr(self, name)!r} is invalid: {rule}.")
+            require(self, ok, name, rule)
         need(self.model in MODELS, "model", f"choose one of {', '.join(MODELS)}")
         need(self.pooling in POOLINGS, "pooling", f"choose one of {', '.join(POOLINGS)}")
         need(not (self.model == "hive-lstm" and self.pooling == "none"), "pooling",

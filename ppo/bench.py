@@ -16,6 +16,7 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from nets.config import ModelConfig
 from ppo.config import PPOConfig
+from ppo.train import HiveRunner
 from sim.config import SimConfig
 from sim.env import HiveEnv
 
@@ -59,8 +60,6 @@ class _Timers:
 def bench_train(sim: SimConfig, worlds: int, model: ModelConfig, ppo: PPOConfig, iterations: int = 3,
                 device: str = "cpu", compile: bool = True, sim_steps: int = 30) -> dict:
     """Run ``iterations`` timed training iterations (after one warm-up) and report the split."""
-    from ppo.train import HiveRunner  # imported here: ppo.train imports this module's users
-
     dev = torch.device(device)
     B, T = worlds, ppo.steps_per_env
     env = HiveEnv(sim, B, device=dev, compile=compile)

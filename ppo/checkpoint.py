@@ -7,7 +7,6 @@ a "hive" section with every config needed to rebuild the models and continue the
 from __future__ import annotations
 
 import os
-from dataclasses import fields
 from pathlib import Path
 
 import torch
@@ -62,12 +61,7 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
 def configs(ckpt: dict) -> tuple[ModelConfig, PPOConfig, SimConfig]:
     """The model, PPO and world configs a checkpoint was trained with."""
     info = ckpt["infos"]["hive"]
-    return ModelConfig(**info["model"]), PPOConfig(**info["ppo"]), _sim_config(info["sim"])
-
-
-def _sim_config(d: dict) -> SimConfig:
-    known = {f.name for f in fields(SimConfig)}
-    return SimConfig(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in known})
+    return ModelConfig(**info["model"]), PPOConfig(**info["ppo"]), SimConfig(**info["sim"])
 
 
 def example_obs(num_ants: int, obs_dim: int, device: str | torch.device = "cpu") -> TensorDict:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from nets.config import ModelConfig
-from sim.config import ConfigError
+from sim.config import require
 
 
 @dataclass(frozen=True)
@@ -43,8 +43,7 @@ class PPOConfig:
 
     def __post_init__(self) -> None:
         def need(ok: bool, name: str, rule: str) -> None:
-            if not ok:
-                raise ConfigError(f"PPOConfig.{name} = {getattr(self, name)!r} is invalid: {rule}.")
+            require(self, ok, name, rule)
         need(self.steps_per_env >= 1, "steps_per_env", "it must be >= 1")
         need(self.epochs >= 1, "epochs", "it must be >= 1")
         need(self.minibatches >= 1, "minibatches", "it must be >= 1")

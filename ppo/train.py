@@ -120,7 +120,7 @@ class HiveRunner(OnPolicyRunner):
         self._last_totals, self._last_time = totals, now
         self.env_steps += int(d["env_steps"])
         self.wall_s += dt
-        if self.run_dir is not None and _rank()[1] == 0:
+        if self.run_dir is not None:  # None on every rank but 0
             episodes = d["episodes"]
             row = {
                 "iteration": it, "env_steps": self.env_steps, "wall_s": round(self.wall_s, 3),

@@ -168,10 +168,15 @@ def max_ants_that_fit(cfg: SimConfig) -> int:
     return per_side * per_side // 4
 
 
+def require(cfg, ok: bool, name: str, allowed: str) -> None:
+    """Raise ConfigError naming ``cfg``'s class, the field, its value and what is allowed."""
+    if not ok:
+        raise ConfigError(f"{type(cfg).__name__}.{name} = {getattr(cfg, name)!r} is invalid: {allowed}.")
+
+
 def _check(cfg: SimConfig) -> None:
     def need(ok: bool, name: str, allowed: str) -> None:
-        if not ok:
-            raise ConfigError(f"SimConfig.{name} = {getattr(cfg, name)!r} is invalid: {allowed}.")
+        require(cfg, ok, name, allowed)
 
     for name in ("ant_radius", "ant_mass", "ant_force", "ant_torque", "arena_half", "macguffin_size",
                  "macguffin_mass", "cube_base", "cube_mass", "barrier_thickness", "goal_size", "dt",
