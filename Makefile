@@ -2,7 +2,8 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train render demo clean
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-lstm \
+	train-mlp ablate-pooling render demo clean
 
 setup: $(STAMP)
 
@@ -43,6 +44,30 @@ ITERATIONS ?= 30
 train: $(STAMP)
 	$(PY) hive.py train --run default --worlds 512 --iterations $(ITERATIONS) \
 		$$([ -f logs/default/latest.pt ] && echo --resume)
+
+# Issue 5's runs: the three models with 5 ants on the full world, one env-step budget
+# (ITERS x 512 worlds x 32 steps), a goal-distance curriculum from 0.3, width 64, bf16.
+# Each target continues its run if it has a checkpoint (logs/<run>/latest.pt).
+ITERS ?= 2000
+RUN_FLAGS = --ants 5 --worlds 512 --iterations $(ITERS) --width 64 --bf16 --seed 1 --curriculum.start 0.3
+define train_run
+	$(PY) hive.py train --run $(1) $(2) $(RUN_FLAGS) $$([ -f logs/$(1)/latest.pt ] && echo --resume)
+endef
+
+train-hive: $(STAMP)
+	$(call train_run,hive,--model hive)
+
+train-hive-lstm: $(STAMP)
+	$(call train_run,hive-lstm,--model hive-lstm)
+
+train-mlp: $(STAMP)
+	$(call train_run,mlp,--model mlp)
+
+# The pooling ablation: the non-recurrent model with each pooling, same budget.
+ablate-pooling: $(STAMP)
+	$(call train_run,pool-mean,--model hive --pooling mean)
+	$(call train_run,pool-max,--model hive --pooling max)
+	$(call train_run,pool-none,--model hive --pooling none)
 
 render: $(STAMP)
 	$(PY) hive.py render --seed 0 --out results/world.png --rays

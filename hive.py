@@ -9,6 +9,10 @@ Examples:
     python hive.py train --run hive --iterations 400 --resume
     python hive.py bench --train --worlds 1024 --ants 5 --model hive --json
     python hive.py eval --ckpt logs/hive/latest.pt --ants 5,8 --episodes 1000 --json
+    python hive.py table --runs results/checkpoints/hive.pt results/checkpoints/mlp.pt --episodes 1000
+    python hive.py plot --kind curves --inputs logs/hive logs/mlp --smooth 10
+    python hive.py replay --ckpt results/checkpoints/hive.pt --ants 8 --out episode.rrd --strip strip.png
+    python hive.py replay --policy scripted --rays --out scripted.rrd
 
 Every flag comes from a typed dataclass below (or `sim.config.SimConfig`, under `--sim.*`);
 `python hive.py CMD --help` lists them with their documentation.
@@ -21,7 +25,8 @@ import resource
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Annotated
+from pathlib import Path
+from typing import Annotated, Literal
 
 import torch
 import tyro
@@ -126,6 +131,78 @@ class Eval:
     """Movable cubes (default: as trained, 5)."""
 
 
+@dataclass
+class Replay:
+    """Record episodes to a rerun file (open it with `rerun FILE.rrd`): bodies, ants with
+    headings, optional LiDAR rays, attention weights, command norm, reward and progress.
+    Without --ckpt a scripted or random team plays, to inspect the world before training."""
+
+    out: str = "results/replays/episode.rrd"
+    """Rerun file to write."""
+    ckpt: str | None = None
+    """Checkpoint whose greedy actor plays (default: --policy)."""
+    policy: Literal["scripted", "random"] = "scripted"
+    """Without --ckpt: a hand-written push (eval.replay.scripted_policy) or uniform random actions."""
+    ants: int | None = None
+    """Team size (default: as trained, or 5)."""
+    seed: int = 5
+    """Evaluation seed: held-out levels, as hive.py eval plays them."""
+    world: int = 0
+    """Which world of that seed (hive.py eval's world w plays the same level)."""
+    episodes: int = 1
+    """Consecutive episodes to record."""
+    max_steps: int | None = None
+    """Stop after this many steps in all (default: when the episodes end)."""
+    rays: bool = False
+    """Also record every ant's LiDAR rays."""
+    strip: str | None = None
+    """Also draw a strip of snapshots of the first episode to this PNG."""
+    frames: int = 6
+    """Snapshots in the strip."""
+    device: str = "cpu"
+    """Torch device."""
+    sim: SimConfig = field(default_factory=SimConfig)
+    """World configuration without --ckpt (with one: as trained)."""
+
+
+@dataclass
+class Table:
+    """The paper's Table 2 from a set of checkpoints (one per model kind): MLP at 5 ants,
+    non-recurrent and recurrent HIVE at 5 and 8, beside the paper's numbers."""
+
+    runs: list[str]
+    """Checkpoints, one per model kind (hive, hive-lstm, mlp); rows of a missing kind say so."""
+    episodes: int = 1000
+    """Episodes per row (the paper's protocol: 1000)."""
+    seed: int = 5
+    """Evaluation seed."""
+    out: str = "results/table2"
+    """Writes OUT.md and OUT.json."""
+    device: str = "cpu"
+    """Torch device."""
+    compile: bool = True
+    """Compile the simulation step."""
+
+
+@dataclass
+class Plot:
+    """Figures (PNG): training curves from runs' metrics, success against team size from
+    `hive.py eval --json` files, or Table 2 as bars from `hive.py table`'s JSON."""
+
+    kind: Literal["curves", "team-size", "table"]
+    """Which figure."""
+    inputs: list[str]
+    """curves: run folders (or metrics.jsonl files); team-size: eval JSON files; table: the table JSON."""
+    labels: list[str] = field(default_factory=list)
+    """One label per input (default: the run folder or file name)."""
+    out: str | None = None
+    """PNG to write (default: results/plots/KIND.png)."""
+    smooth: int = 1
+    """curves: trailing moving average over this many iterations."""
+    trained_ants: int = 5
+    """team-size: the training team size, marked on the plot (0: none)."""
+
+
 def parse_team_sizes(spec: str) -> list[int]:
     """'8' -> [8]; '1-4' -> [1, 2, 3, 4]; '5,8' -> [5, 8]."""
     sizes: list[int] = []
@@ -142,8 +219,8 @@ def parse_team_sizes(spec: str) -> list[int]:
 
 
 def run_eval(args: Eval) -> dict:
-    from eval.protocol import eval_level_seed, run_episodes, summarize, write_rows
-    from ppo.checkpoint import load_checkpoint, load_policy
+    from eval.protocol import evaluate_checkpoint, write_rows
+    from ppo.checkpoint import load_checkpoint
 
     if args.episodes < 1:
         raise ConfigError(f"--episodes ({args.episodes}) must be >= 1.")
@@ -153,17 +230,9 @@ def run_eval(args: Eval) -> dict:
     sizes = parse_team_sizes(args.ants) if args.ants else [trained_ants]
     results = []
     for A in sizes:
-        actor, model, trained_sim = load_policy(args.ckpt, A, args.device)
-        changes = {"num_ants": A, "min_active_ants": None, "seed": eval_level_seed(args.seed)}
-        if args.barriers is not None:
-            changes.update(max_barriers=args.barriers, min_barriers=min(trained_sim.min_barriers, args.barriers))
-        if args.min_barriers is not None:
-            changes["min_barriers"] = args.min_barriers
-        if args.cubes is not None:
-            changes["num_cubes"] = args.cubes
-        sim = trained_sim.replace(**changes)
-        ep = run_episodes(actor, sim, args.episodes, args.device, args.compile, progress=not args.json)
-        r = {"ants": A, "model": model.model, "pooling": model.pooling, "seed": args.seed, **summarize(ep, sim.max_steps)}
+        r, ep = evaluate_checkpoint(args.ckpt, A, args.episodes, args.seed, args.device, args.compile,
+                                    progress=not args.json, barriers=args.barriers, min_barriers=args.min_barriers,
+                                    cubes=args.cubes)
         results.append(r)
         if args.out:
             path = args.out
@@ -172,13 +241,81 @@ def run_eval(args: Eval) -> dict:
                 path = f"{stem}_ants{A}.{suffix}" if dot else f"{args.out}_ants{A}"
             write_rows(path, ep.to_rows())
         if not args.json:
-            print(f"{model.model} ({model.pooling}), {A} ants, seed {args.seed}: success {r['success_rate']:.3f} "
+            print(f"{r['model']} ({r['pooling']}), {A} ants, seed {args.seed}: success {r['success_rate']:.3f} "
                   f"({r['completed']} / {r['episodes']}), avg. time left {r['avg_time_left']:.4f}, "
                   f"final distance {r['mean_final_distance']:.2f}, progress {r['mean_progress']:.3f}")
     out = results[0] if len(results) == 1 else {"by_ants": results}
     if args.json:
         print(json.dumps(out))
     return out
+
+
+def run_replay(args: Replay) -> None:
+    from eval.protocol import evaluation_config
+    from eval.replay import actor_policy, random_policy, record_replay, scripted_policy
+    from ppo.checkpoint import load_policy
+
+    if args.episodes < 1 or args.frames < 1 or (args.max_steps is not None and args.max_steps < 1):
+        raise ConfigError(f"--episodes ({args.episodes}), --frames ({args.frames}) and --max-steps "
+                          f"({args.max_steps}) must be >= 1.")
+    if args.seed < 0 or args.world < 0:
+        raise ConfigError(f"--seed ({args.seed}) and --world ({args.world}) must be >= 0.")
+    actor = None
+    if args.ckpt:
+        actor, model, trained = load_policy(args.ckpt, args.ants, args.device)
+        cfg = evaluation_config(trained, args.ants or trained.num_ants, args.seed)
+        policy, who = actor_policy(actor), f"{model.model} ({model.pooling}) from {args.ckpt}"
+    else:
+        cfg = evaluation_config(args.sim, args.ants or args.sim.num_ants, args.seed)
+        policy = scripted_policy(cfg) if args.policy == "scripted" else random_policy(args.seed)
+        who = f"the {args.policy} policy"
+    r = record_replay(cfg, policy, args.out, args.episodes, args.world, args.rays, actor, args.max_steps,
+                      args.device, args.strip, args.frames)
+    outcome = ", ".join(f"episode {e['episode']}: {'success' if e['success'] else 'time-out'} in {e['steps']} steps"
+                        for e in r.episodes) or "no episode ended"
+    print(f"{who}, {cfg.num_ants} ants, seed {args.seed}, world {args.world}: {r.steps} steps ({outcome}).")
+    print(f"wrote {r.path} (open it with: rerun {r.path})" + (f" and {args.strip}" if args.strip else ""))
+
+
+def run_table(args: Table) -> dict:
+    from eval.protocol import evaluate_checkpoint
+    from eval.table import build_table, to_markdown, write_table
+
+    if args.episodes < 1 or args.seed < 0:
+        raise ConfigError(f"--episodes ({args.episodes}) must be >= 1 and --seed ({args.seed}) >= 0.")
+
+    def evaluate(ckpt: str, ants: int) -> dict:
+        return evaluate_checkpoint(ckpt, ants, args.episodes, args.seed, args.device, args.compile)[0]
+
+    table = build_table(args.runs, args.episodes, args.seed, evaluate)
+    md, js = write_table(table, args.out)
+    print(to_markdown(table), end="")
+    print(f"wrote {md} and {js}")
+    return table
+
+
+def run_plot(args: Plot) -> None:
+    from eval import plots
+
+    out = args.out or f"results/plots/{args.kind}.png"
+    if args.labels and len(args.labels) != len(args.inputs):
+        raise ConfigError(f"--labels has {len(args.labels)} names for {len(args.inputs)} inputs; give one per input.")
+    try:
+        if args.kind == "curves":
+            if args.smooth < 1:
+                raise ConfigError(f"--smooth ({args.smooth}) must be >= 1.")
+            path = plots.plot_training_curves(args.inputs, out, args.labels or None, args.smooth)
+        elif args.kind == "team-size":
+            labels = args.labels or [Path(p).stem for p in args.inputs]
+            path = plots.plot_team_size({lab: plots.read_team_size(p) for lab, p in zip(labels, args.inputs)}, out,
+                                        args.trained_ants or None)
+        else:
+            if len(args.inputs) != 1:
+                raise ConfigError(f"--kind table takes one input (the table JSON); got {len(args.inputs)}.")
+            path = plots.plot_table(json.loads(Path(args.inputs[0]).read_text()), out)
+    except (FileNotFoundError, KeyError, json.JSONDecodeError) as e:
+        raise ConfigError(f"--inputs cannot be read as {args.kind} data: {type(e).__name__}: {e}") from None
+    print(f"wrote {path}")
 
 
 def run_render(args: Render) -> None:
@@ -283,7 +420,8 @@ def run_train(args: TrainArgs) -> None:
 
 
 COMMANDS = {"render": (Render, run_render), "bench": (Bench, run_bench), "train": (TrainArgs, run_train),
-            "eval": (Eval, run_eval)}
+            "eval": (Eval, run_eval), "table": (Table, run_table), "plot": (Plot, run_plot),
+            "replay": (Replay, run_replay)}
 
 
 def main(argv: list[str] | None = None) -> int:

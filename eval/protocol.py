@@ -87,6 +87,39 @@ def run_episodes(actor, sim: SimConfig, episodes: int, device: str | torch.devic
                     progress=prog.cpu())
 
 
+def evaluation_config(trained: SimConfig, num_ants: int, seed: int, barriers: int | None = None,
+                      min_barriers: int | None = None, cubes: int | None = None) -> SimConfig:
+    """The world an evaluation plays: the trained world with ``num_ants`` ants, all active,
+    on the held-out levels of ``seed``, always at the paper's difficulty (no curriculum);
+    optionally with other barrier or cube counts (generalisation probes)."""
+    changes = {"num_ants": num_ants, "min_active_ants": None, "seed": eval_level_seed(seed),
+               "goal_distance_scale": 1.0, "ant_spawn_radius": None}
+    if barriers is not None:
+        changes.update(max_barriers=barriers, min_barriers=min(trained.min_barriers, barriers))
+    if min_barriers is not None:
+        changes["min_barriers"] = min_barriers
+    if cubes is not None:
+        changes["num_cubes"] = cubes
+    return trained.replace(**changes)
+
+
+def evaluate_checkpoint(path: str | Path, num_ants: int | None, episodes: int, seed: int,
+                        device: str | torch.device = "cpu", compile: bool = False, progress: bool = True,
+                        **conditions) -> tuple[dict, Episodes]:
+    """The protocol for one checkpoint and team size (None: as trained).
+
+    Returns:
+        (summary with ants, model, pooling and seed added, per-world episodes).
+    """
+    from ppo.checkpoint import load_policy
+
+    actor, model, trained = load_policy(path, num_ants, device)
+    sim = evaluation_config(trained, trained.num_ants if num_ants is None else num_ants, seed, **conditions)
+    ep = run_episodes(actor, sim, episodes, device, compile, progress=progress)
+    return {"ants": sim.num_ants, "model": model.model, "pooling": model.pooling, "seed": seed,
+            **summarize(ep, sim.max_steps)}, ep
+
+
 def write_rows(path: str | Path, rows: list[dict]) -> None:
     """Per-episode results as JSON lines."""
     Path(path).parent.mkdir(parents=True, exist_ok=True)

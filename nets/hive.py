@@ -68,7 +68,9 @@ class HiveModel(AntModel):
         else:
             self.value = nn.Linear(W, 1)
         self.last_attention: torch.Tensor | None = None
-        """The weight each ant's message got in the last rollout-mode call, (B, A); for replays."""
+        """Rollout mode: the weight each ant's message got in the last pooling, (B, A)."""
+        self.last_command: torch.Tensor | None = None
+        """Rollout mode: the command the ants acted on, (B, W) ((B, A, W) with no pooling)."""
 
     def forward(self, obs: TensorDict, masks: torch.Tensor | None = None, hidden_state=None,
                 stochastic_output: bool = False) -> torch.Tensor:
@@ -90,6 +92,7 @@ class HiveModel(AntModel):
                 cmd = self._recur(cmd, masks, hidden_state)
             if not batch_mode:
                 self.last_attention = weights.detach()
+                self.last_command = cmd.detach()
             if self.is_actor:
                 cmd_part = self.head_cmd(cmd)
                 if not isinstance(self.pool, NoPool):

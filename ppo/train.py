@@ -23,6 +23,7 @@ from rsl_rl.runners import OnPolicyRunner
 from nets.config import ModelConfig
 from ppo.checkpoint import FORMAT, CheckpointError, configs, load_checkpoint, save_atomic
 from ppo.config import PPOConfig, runner_dict
+from ppo.curriculum import Curriculum, CurriculumConfig
 from sim.config import ConfigError, SimConfig
 from sim.env import HiveEnv
 
@@ -56,6 +57,8 @@ class TrainArgs:
     """Compile the simulation step (about 2 min the first time on 2 cores, cached after)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO settings."""
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    """Level curriculum (off by default: --curriculum.start 1; see ppo.curriculum)."""
     sim: SimConfig = field(default_factory=SimConfig)
     """World configuration (--ants sets its num_ants / min_active_ants)."""
 
@@ -94,6 +97,10 @@ class HiveRunner(OnPolicyRunner):
                          device=device)
         self.run_dir = run_dir
         self.stop_requested = False
+        self.curriculum = Curriculum(CurriculumConfig(**info.get("curriculum", {})), info.get("curriculum_stage"))
+        if self.curriculum.stage < 1:
+            env.sim.set_curriculum(**self.curriculum.knobs(env.cfg.arena_half))
+            env.sim.reset()  # the first episodes too
         self._last_totals = env.totals.cpu().clone()
         self._last_time = time.perf_counter()
         self.iteration_callbacks.append(HiveRunner._record)
@@ -102,7 +109,8 @@ class HiveRunner(OnPolicyRunner):
         saved = self.alg.save()
         saved["iter"] = self.current_learning_iteration
         saved["infos"] = {"hive": {**self.info, "format": FORMAT, "iteration": self.current_learning_iteration,
-                                   "env_steps": self.env_steps, "wall_s": self.wall_s}}
+                                   "env_steps": self.env_steps, "wall_s": self.wall_s,
+                                   "curriculum_stage": self.curriculum.stage}}
         save_atomic(saved, path)
         latest = Path(path).with_name("latest.pt")
         if Path(path) != latest:
@@ -120,6 +128,15 @@ class HiveRunner(OnPolicyRunner):
         self._last_totals, self._last_time = totals, now
         self.env_steps += int(d["env_steps"])
         self.wall_s += dt
+        stage = self.curriculum.stage
+        if self.curriculum.update(d["episodes"], d["successes"]):
+            knobs = self.curriculum.knobs(self.env.cfg.arena_half)
+            self.env.sim.set_curriculum(**knobs)
+            if self.run_dir is not None:
+                radius = knobs["ant_spawn_radius"]
+                print(f"curriculum: stage {stage:g} -> {self.curriculum.stage:g} after {self.env_steps:,} env-steps "
+                      f"(goal distance scale {knobs['goal_distance_scale']:g}, ant spawn radius "
+                      f"{'anywhere' if radius is None else f'{radius:.1f}'})", flush=True)
         if self.run_dir is not None:  # None on every rank but 0
             episodes = d["episodes"]
             row = {
@@ -129,6 +146,7 @@ class HiveRunner(OnPolicyRunner):
                 "success_rate": d["successes"] / episodes if episodes else None,
                 "episode_length": d["episode_steps"] / episodes if episodes else None,
                 "env_steps_per_s": d["env_steps"] / dt,
+                "curriculum_stage": stage,
                 **{f"loss_{k}": v for k, v in loss_dict.items()},
                 "learning_rate": stats_dict.get("Optimizer/learning_rate"),
                 "policy_std": stats_dict.get("Model/mean_policy_std"),
@@ -176,7 +194,7 @@ def train(args: TrainArgs) -> Path:
         num_ants, min_active = parse_ants(args.ants)
         sim = args.sim.replace(num_ants=num_ants, min_active_ants=min_active, seed=args.seed)
         info = {"run": args.run, "model": args.net.to_dict(), "ppo": args.ppo.to_dict(), "sim": asdict(sim),
-                "num_ants": num_ants, "ants": args.ants, "worlds": args.worlds, "seed": args.seed}
+                "curriculum": args.curriculum.to_dict(), "num_ants": num_ants, "ants": args.ants, "worlds": args.worlds, "seed": args.seed}
 
     _, _, sim = configs({"infos": {"hive": info}})
     done_iterations = 0 if ckpt is None else ckpt["iter"] + 1

@@ -87,6 +87,14 @@ class SimConfig:
     """Least distance from the MacGuffin's centre (and the goal's) to its wall."""
     start_wall_max: float = 6.0
     """Largest distance from the MacGuffin's centre (and the goal's) to its wall."""
+    goal_distance_scale: float = 1.0
+    """Curriculum knob, ours: the goal sits this fraction of the way from the MacGuffin's
+    start to where the level rule puts it (1 = the paper's levels, ~30 units away; 0.25
+    puts it ~8 away). Evaluation always uses 1."""
+    ant_spawn_radius: float | None = None
+    """Curriculum knob, ours: ants spawn in cells within this distance of the MacGuffin's
+    centre while such cells are free (then further out); None: anywhere, as the paper.
+    Evaluation always uses None."""
     spawn_clearance: float = 0.3
     """Least gap between an ant or cube and anything at spawn; cubes also keep this gap
     to the goal square so a level never starts with the goal blocked."""
@@ -207,6 +215,10 @@ def _check(cfg: SimConfig) -> None:
     need(cfg.start_wall_min <= cfg.start_wall_max < cfg.arena_half - cfg.macguffin_size, "start_wall_max",
          "it must satisfy start_wall_min <= start_wall_max < arena_half - macguffin_size")
     need(cfg.start_wall_min >= cfg.macguffin_size / 2, "start_wall_min", "the MacGuffin must start clear of its wall (>= half its size)")
+    need(isinstance(cfg.goal_distance_scale, (int, float)) and 0.2 <= cfg.goal_distance_scale <= 1,
+         "goal_distance_scale", "it must be a number in [0.2, 1] (below 0.2 the goal could overlap the MacGuffin)")
+    need(cfg.ant_spawn_radius is None or (isinstance(cfg.ant_spawn_radius, (int, float))
+                                          and cfg.ant_spawn_radius > 0), "ant_spawn_radius", "it must be None or a number > 0")
     need(isinstance(cfg.substeps, int) and 1 <= cfg.substeps <= 64, "substeps", "it must be an integer in 1..64")
     need(isinstance(cfg.lidar_rays, int) and 1 <= cfg.lidar_rays <= 1024, "lidar_rays", "it must be an integer in 1..1024")
     need(isinstance(cfg.max_steps, int) and cfg.max_steps >= 1, "max_steps", "it must be an integer >= 1")

@@ -60,6 +60,7 @@ def generate(cfg: SimConfig, world_id: Tensor, episode: Tensor) -> Level:
         return sign * wall * (L - inward) + along * (span * (2 * u[1] - 1))
 
     mg_pos, goal_pos = by_wall(_MG, 1.0), by_wall(_GOAL, -1.0)  # (2, B) each
+    goal_pos = mg_pos + cfg.goal_distance_scale * (goal_pos - mg_pos)  # the curriculum's nearer goal
     mg_half = torch.full((2, B), cfg.macguffin_size / 2, device=dev)
     goal_half = torch.full((2, B), cfg.goal_size / 2, device=dev)
 
@@ -160,24 +161,32 @@ def _barriers(cfg, key, mg_pos, mg_half, goal_pos, goal_half):
     return pos, half, active
 
 
-def _random_cells(key: Tensor, G: int, cell: float, L: float, jitter: float, n: int):
-    """n distinct random cells of a G x G grid per world, each with a jittered point.
+def _random_cells(key: Tensor, G: int, cell: float, L: float, jitter: float, n: int, near: Tensor | None = None,
+                  radius: float | None = None):
+    """n distinct random cells of a G x G grid per world, each with a jittered point; with
+    ``near`` (2, B) and ``radius``, cells whose centre lies within radius of it come first.
 
     Returns:
-        points (2, n, B) and their random keys (n, B) in increasing order.
+        points (2, n, B) and their random keys (n, B) in increasing order, in [0, 2).
     """
     C = G * G
-    keys, cells = torch.topk(rng.uniform(key, C), n, dim=0, largest=False)  # (n, B): a random subset, in key order
+    u = rng.uniform(key, C)  # (C, B)
+    origin = -G * cell / 2
+    if radius is not None:
+        idx = torch.arange(C, device=u.device)
+        centre = torch.stack([origin + (idx % G + 0.5) * cell, origin + (idx // G + 0.5) * cell])  # (2, C)
+        far = torch.linalg.vector_norm(centre[:, :, None] - near[:, None], dim=0) > radius  # (C, B)
+        u = u + far.to(u.dtype)
+    keys, cells = torch.topk(u, n, dim=0, largest=False)  # (n, B): a random subset, in key order
     jit = torch.stack([rng.uniform_at(key, C + cells), rng.uniform_at(key, 2 * C + cells)]) * 2 - 1  # (2, n, B)
     cx, cy = cells % G, cells // G
-    origin = -G * cell / 2
     pts = torch.stack([origin + (cx + 0.5) * cell, origin + (cy + 0.5) * cell]) + jitter * jit
     return pts, keys
 
 
 def _pick_valid(pts: Tensor, keys: Tensor, valid: Tensor, n: int) -> Tensor:
     """The n valid candidates with the smallest keys (invalid ones only if too few are valid)."""
-    score = keys + 2.0 * (~valid).float()  # keys are in [0, 1): valid ones always come first
+    score = keys + 4.0 * (~valid).float()  # keys are in [0, 2): valid ones always come first
     idx = torch.topk(score, n, dim=0, largest=False).indices  # (n, B)
     return pts.gather(1, idx[None].expand(2, n, -1))
 
@@ -217,7 +226,8 @@ def _ants(cfg, key, poly_pos, poly_rot, normal, offset, poly_active):
     cell = ant_spawn_cell(cfg)
     G = int(2 * L // cell)
     n_cand = min(G * G, 4 * A + 32)
-    pts, keys = _random_cells(key(_ANT_CELL), G, cell, L, (cell - 2 * cfg.ant_radius - cfg.spawn_clearance) / 2, n_cand)
+    pts, keys = _random_cells(key(_ANT_CELL), G, cell, L, (cell - 2 * cfg.ant_radius - cfg.spawn_clearance) / 2, n_cand,
+                              near=poly_pos[:, 0], radius=cfg.ant_spawn_radius)
     nw, ow = geometry.world_planes(normal, offset, poly_pos, poly_rot[0], poly_rot[1])
     # Signed plane distance max_e (n . p - o) is a lower bound of the true distance outside.
     sep = (nw[0][None] * pts[0][:, None, None] + nw[1][None] * pts[1][:, None, None] - ow[None]).amax(dim=2)  # (n, K, B)

@@ -119,6 +119,8 @@ class Sim:
         if not isinstance(solver_iterations, int) or not 1 <= solver_iterations <= 16:
             raise ConfigError(f"solver_iterations = {solver_iterations!r} is invalid: it must be an integer in 1..16.")
         self.cfg = cfg
+        self.level_cfg = cfg
+        """The config levels are drawn from: `cfg` but for the curriculum's knobs (set_curriculum)."""
         self.num_worlds = num_worlds
         self.device = torch.device(device)
         self.world_id = torch.arange(num_worlds, device=self.device, dtype=torch.int64) + world_offset
@@ -141,15 +143,22 @@ class Sim:
     def reset(self) -> Tensor:
         """Start every world at episode 0 of its level sequence. Returns obs (B, A, D)."""
         episode = torch.zeros_like(self.world_id)
-        self.state = state_from_level(levels.generate(self.cfg, self.world_id, episode), self.world_id)
+        self.state = state_from_level(levels.generate(self.level_cfg, self.world_id, episode), self.world_id)
         self._refresh_next_levels()
         self.obs = observe.observe(self.cfg, self.state, physics.polygon_geometry(self.state))
         return self.obs
 
     def _refresh_next_levels(self) -> None:
-        nxt = levels.generate(self.cfg, self.world_id, self.state.level.episode + 1)
+        nxt = levels.generate(self.level_cfg, self.world_id, self.state.level.episode + 1)
         self.state = self.state.replace(next_level=nxt)
         self._since_refresh = 0
+
+    def set_curriculum(self, goal_distance_scale: float = 1.0, ant_spawn_radius: float | None = None) -> None:
+        """Draw the following levels with the curriculum's knobs (the `SimConfig` fields of
+        those names); the episodes running now keep theirs. Only level generation reads
+        them: the compiled step is untouched."""
+        self.level_cfg = self.cfg.replace(goal_distance_scale=goal_distance_scale, ant_spawn_radius=ant_spawn_radius)
+        self._refresh_next_levels()
 
     @torch.no_grad()
     def step(self, action: Tensor) -> StepOutput:

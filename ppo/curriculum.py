@@ -1,0 +1,83 @@
+"""A curriculum over level difficulty: the ants start around the MacGuffin and the goal near
+it; both move out to the paper's levels as the team learns (ours; the paper trained on full
+levels only, for 1.6e9 steps).
+
+Why: on the paper's levels the ants spawn anywhere in the 40 x 40 arena, one ant alone
+barely moves the MacGuffin, and random actions almost never bring several to push it
+together, so the reward is the stationary penalty at every step and PPO has nothing to
+learn from (measured: 1.4M env-steps of `hive.py train` with reward -0.001 per step, the
+penalty alone, throughout).
+
+One number, the stage s from `start` to 1, sets both knobs of the levels drawn next:
+`SimConfig.goal_distance_scale` = s, and `SimConfig.ant_spawn_radius` grows geometrically
+from `spawn_radius` at s = start to the arena's diagonal (anywhere) at s = 1. The rule,
+checked after every PPO iteration: once at least `min_episodes` episodes have ended at the
+current stage and their training success rate is at least `promote_at`, s rises by `step`
+(to at most 1). Evaluation never uses the curriculum: it always plays the paper's levels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+from sim.config import require
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:
+    """Level curriculum; start = 1 turns it off (the paper's levels from the first step)."""
+
+    start: float = 1.0
+    """Stage of the first levels (0.2 .. 1; 1 = no curriculum)."""
+    step: float = 0.1
+    """How much the stage rises at each promotion."""
+    promote_at: float = 0.5
+    """Training success rate (stochastic policy) at which the stage rises."""
+    min_episodes: int = 256
+    """Episodes that must end at the current stage before it can rise."""
+    spawn_radius: float = 5.0
+    """Ant spawn radius around the MacGuffin's centre at the first stage."""
+
+    def __post_init__(self) -> None:
+        require(self, isinstance(self.start, (int, float)) and 0.2 <= self.start <= 1, "start", "it must be in [0.2, 1]")
+        require(self, isinstance(self.step, (int, float)) and 0 < self.step <= 1, "step", "it must be in (0, 1]")
+        require(self, isinstance(self.promote_at, (int, float)) and 0 < self.promote_at <= 1, "promote_at",
+                "it must be in (0, 1]")
+        require(self, isinstance(self.min_episodes, int) and self.min_episodes >= 1, "min_episodes",
+                "it must be an integer >= 1")
+        require(self, isinstance(self.spawn_radius, (int, float)) and self.spawn_radius > 0, "spawn_radius",
+                "it must be a number > 0")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class Curriculum:
+    """The rule's state: the current stage and the episodes ended at it."""
+
+    def __init__(self, cfg: CurriculumConfig, stage: float | None = None):
+        self.cfg = cfg
+        self.stage = cfg.start if stage is None else float(stage)
+        self.episodes = 0
+        self.successes = 0
+
+    def knobs(self, arena_half: float) -> dict:
+        """The SimConfig fields of the current stage (`sim.world.Sim.set_curriculum`'s arguments)."""
+        if self.stage >= 1:
+            return {"goal_distance_scale": 1.0, "ant_spawn_radius": None}
+        full = 2 * math.sqrt(2) * arena_half  # the arena's diagonal: anywhere
+        frac = (self.stage - self.cfg.start) / (1 - self.cfg.start)
+        return {"goal_distance_scale": self.stage,
+                "ant_spawn_radius": self.cfg.spawn_radius * (full / self.cfg.spawn_radius) ** frac}
+
+    def update(self, episodes: int, successes: int) -> bool:
+        """Count one iteration's ended episodes; True when the stage rose."""
+        self.episodes += int(episodes)
+        self.successes += int(successes)
+        if (self.stage < 1 and self.episodes >= self.cfg.min_episodes
+                and self.successes >= self.cfg.promote_at * self.episodes):
+            self.stage = round(min(1.0, self.stage + self.cfg.step), 6)
+            self.episodes = self.successes = 0
+            return True
+        return False

@@ -1,0 +1,166 @@
+"""Replays (read back with rerun's own reader), the scripted policy, Table 2 and the plots."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+import hive
+from eval import plots
+from eval.replay import actor_policy, read_entities, read_scalars, record_replay, scripted_policy
+from eval.table import PAPER, build_table, to_markdown, write_table
+from nets.config import ModelConfig
+from ppo.checkpoint import CheckpointError, build_models
+from ppo.config import PPOConfig
+from ppo.train import TrainArgs, train
+from sim.config import ConfigError, SimConfig
+from sim.scene import make_scene
+from sim.world import Sim
+
+QUICK = SimConfig(num_cubes=2, max_barriers=1, max_steps=30)
+BODIES = {"/world/arena", "/world/goal", "/world/barriers", "/world/cubes", "/world/macguffin", "/world/ants",
+          "/world/ants/heading", "/episode/reward", "/episode/progress", "/episode/index"}
+
+
+@pytest.fixture(scope="module")
+def ckpts(tmp_path_factory):
+    """Tiny checkpoints of the three model kinds (one iteration each)."""
+    root = tmp_path_factory.mktemp("runs")
+    out = {}
+    for model in ("hive", "hive-lstm", "mlp"):
+        train(TrainArgs(net=ModelConfig(model=model, width=16, heads=2, mlp_width_per_ant=8), ants="5", worlds=4,
+                        iterations=1, run=model, logdir=str(root), compile=False,
+                        ppo=PPOConfig(steps_per_env=2, epochs=1, minibatches=1), sim=QUICK))
+        out[model] = str(root / model / "latest.pt")
+    return out
+
+
+def test_scripted_team_carries_the_macguffin_to_the_goal():
+    """On an open floor the hand-written push reaches a goal 15 away, starting on the wrong side."""
+    cfg = SimConfig(num_ants=5, max_steps=400)
+    sim = Sim(cfg, 1)
+    sim.set_state(make_scene(cfg, ants=[(8, -4 + 2 * i, 0.0) for i in range(5)], boxes={0: (0, 0, 0.0, 3, 3)},
+                             goal=(15, 0)))
+    policy = scripted_policy(cfg)
+    for t in range(400):
+        out = sim.step(policy(TensorDict({"ants": sim.obs, "mask": sim.active}, batch_size=[1]), sim.state))
+        if out.done[0]:
+            break
+    assert bool(out.terminated[0]) and t < 300  # reached the goal, well before the time-out
+
+
+def test_replay_file_holds_every_entity_once_per_step(tmp_path):
+    cfg = QUICK.replace(num_ants=3)
+    r = record_replay(cfg, scripted_policy(cfg), tmp_path / "e.rrd", episodes=2, rays=True, strip=tmp_path / "s.png",
+                      frames=4)
+    assert [e["episode"] for e in r.episodes] == [0, 1] and r.steps == sum(e["steps"] for e in r.episodes)
+    counts = read_entities(r.path)
+    assert BODIES | {"/world/rays"} <= set(counts)
+    for per_step in ("/world/ants", "/world/macguffin", "/episode/reward", "/world/rays"):
+        assert counts[per_step] == r.steps
+    assert counts["/episode/index"] == 2 and counts["/world/goal"] == 2  # once per episode
+    assert (tmp_path / "s.png").stat().st_size > 10_000
+    # the rewards read back are the ones the simulator gave, in step order
+    sim = Sim(cfg, 1)
+    policy = scripted_policy(cfg)
+    want = [float(sim.step(policy(TensorDict({"ants": sim.obs, "mask": sim.active}, batch_size=[1]), sim.state)
+                           ).reward[0]) for _ in range(10)]
+    got = read_scalars(r.path, "episode/reward")
+    assert [got[t][0] for t in range(10)] == pytest.approx(want)
+
+
+def test_replay_of_a_hive_actor_logs_attention_that_sums_to_one(tmp_path):
+    cfg = QUICK.replace(num_ants=4)
+    actor, _ = build_models(ModelConfig(width=16, heads=2), 4, cfg.obs_dim)
+    actor.eval()
+    cfg_3 = cfg  # one world, all 4 ants active
+    r = record_replay(cfg_3, actor_policy(actor), tmp_path / "a.rrd", max_total_steps=12, actor=actor)
+    att = read_scalars(r.path, "policy/attention")
+    assert len(att) == 12 and all(len(v) == 4 for v in att.values())
+    assert all(sum(v) == pytest.approx(1.0, abs=1e-5) for v in att.values())
+    norms = read_scalars(r.path, "policy/command_norm")
+    assert len(norms) == 12 and all(v[0] > 0 for v in norms.values())
+
+
+def test_replay_cli_without_a_checkpoint_and_with_one(ckpts, tmp_path, capsys):
+    out = tmp_path / "r.rrd"
+    assert hive.main(["replay", "--policy", "random", "--out", str(out), "--max-steps", "5", "--ants", "2"]) == 0
+    assert read_entities(out)["/world/ants"] == 5
+    assert hive.main(["replay", "--ckpt", ckpts["hive"], "--ants", "6", "--out", str(out), "--max-steps", "5"]) == 0
+    assert len(read_scalars(out, "policy/attention")[0]) == 6  # zero-shot team size
+    assert "wrote" in capsys.readouterr().out
+    assert hive.main(["replay", "--ckpt", ckpts["mlp"], "--ants", "6", "--out", str(out)]) == 2
+    assert "joint MLP" in capsys.readouterr().err
+
+
+def test_table_rows_markdown_and_json(ckpts, tmp_path):
+    calls = []
+
+    def evaluate(ckpt, ants):
+        calls.append((ckpt, ants))
+        return {"success_rate": 0.25, "completed": 1, "episodes": 4, "avg_time_left": 0.5}
+
+    table = build_table([ckpts["hive"], ckpts["mlp"]], 4, 5, evaluate)
+    assert calls == [(ckpts["mlp"], 5), (ckpts["hive"], 5), (ckpts["hive"], 8)]  # no recurrent checkpoint given
+    by_key = {r["key"]: r for r in table["rows"]}
+    assert list(by_key) == [p[0] for p in PAPER]
+    assert by_key["hive-8"]["ours"]["completed"] == 1 and by_key["hive-lstm-5"]["ours"] is None
+    assert by_key["hive-5"]["paper"] == {"success_rate": 0.89, "completed": 892, "episodes": 1000, "avg_time_left": 0.6961}
+    md = to_markdown(table)
+    assert "| non-recurrent (5 ants) | 0.25 | 1 / 4 | 0.5000 | 0.89 | 892 / 1000 | 0.6961 |" in md
+    assert "| recurrent (8 ants, zero-shot) | not trained | | | 0.68 | 676 / 1000 | 0.6120 |" in md
+    md_path, js_path = write_table(table, tmp_path / "t2")
+    assert json.loads(js_path.read_text()) == table and md_path.read_text().endswith(md)
+    with pytest.raises(CheckpointError, match="two hive checkpoints"):
+        build_table([ckpts["hive"], ckpts["hive"]], 4, 5, evaluate)
+
+
+def test_table_cli_evaluates_with_the_protocol(ckpts, tmp_path, capsys):
+    out = tmp_path / "table2"
+    assert hive.main(["table", "--runs", ckpts["hive"], ckpts["hive-lstm"], ckpts["mlp"], "--episodes", "3",
+                      "--no-compile", "--out", str(out)]) == 0
+    table = json.loads(out.with_suffix(".json").read_text())
+    assert all(r["ours"]["episodes"] == 3 for r in table["rows"])
+    r = hive.main(["eval", "--ckpt", ckpts["hive"], "--ants", "8", "--episodes", "3", "--no-compile", "--json"])
+    assert r == 0 and json.loads(capsys.readouterr().out.strip().splitlines()[-1])["success_rate"] == \
+        table["rows"][2]["ours"]["success_rate"]
+
+
+def test_smoothing_by_hand():
+    v = np.array([1.0, 3.0, np.nan, 5.0])
+    np.testing.assert_allclose(plots.smooth(v, 2), [1.0, 2.0, 3.0, 5.0])
+    np.testing.assert_allclose(plots.smooth(v, 1), v)
+
+
+def test_plots_from_metrics_eval_json_and_table(tmp_path):
+    run = tmp_path / "runA"
+    run.mkdir()
+    rows = [{"iteration": i, "env_steps": 1000 * (i + 1), "reward_per_step": -0.001 + 1e-4 * i,
+             "success_rate": None if i == 0 else i / 10, "curriculum_stage": 0.3} for i in range(8)]
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert hive.main(["plot", "--kind", "curves", "--inputs", str(run), "--smooth", "3",
+                      "--out", str(tmp_path / "c.png")]) == 0
+    (tmp_path / "ts.json").write_text(json.dumps({"by_ants": [{"ants": a, "success_rate": a / 16} for a in (3, 1, 2)]}))
+    assert plots.read_team_size(tmp_path / "ts.json")[0]["ants"] == 1  # sorted by team size
+    assert hive.main(["plot", "--kind", "team-size", "--inputs", str(tmp_path / "ts.json"),
+                      "--out", str(tmp_path / "t.png")]) == 0
+    table = build_table([], 4, 5, lambda c, a: {})
+    (tmp_path / "t2.json").write_text(json.dumps(table))
+    assert hive.main(["plot", "--kind", "table", "--inputs", str(tmp_path / "t2.json"),
+                      "--out", str(tmp_path / "b.png")]) == 0
+    for name in ("c.png", "t.png", "b.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["plot", "--kind", "curves", "--inputs", "/nonexistent/run"], "cannot be read as curves data"),
+    (["plot", "--kind", "curves", "--inputs", "a", "b", "--labels", "x"], "--labels has 1 names for 2 inputs"),
+    (["plot", "--kind", "table", "--inputs", "a.json", "b.json"], "takes one input"),
+    (["replay", "--episodes", "0"], "must be >= 1"),
+])
+def test_bad_plot_and_replay_flags_are_one_sentence(argv, message, capsys):
+    assert hive.main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.startswith("error: ") and "Traceback" not in err
