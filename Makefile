@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 .PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-lstm \
-	train-mlp ablate-pooling render demo clean
+	train-mlp ablate-pooling publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -45,12 +45,17 @@ train: $(STAMP)
 	$(PY) hive.py train --run default --worlds 512 --iterations $(ITERATIONS) \
 		$$([ -f logs/default/latest.pt ] && echo --resume)
 
-# Issue 5's runs: the three models with 5 ants on the full world, one env-step budget
-# (ITERS x 512 worlds x 32 steps), a goal-distance curriculum from 0.3, width 64, bf16.
-# Each target continues its run if it has a checkpoint (logs/<run>/latest.pt).
+# The paper's experiments (README, "Results"): the three models with 5 ants on the full
+# world, one env-step budget each (ITERS x 512 worlds x 32 steps), a level curriculum from
+# stage 0.3, width 64, bf16. Each target continues its run where it stopped: from
+# logs/<run>/latest.pt, or on a fresh clone from the copy `make publish RUN=<run>` committed
+# under results/runs/<run>/.
 ITERS ?= 2000
 RUN_FLAGS = --ants 5 --worlds 512 --iterations $(ITERS) --width 64 --bf16 --seed 1 --curriculum.start 0.3
 define train_run
+	@if [ ! -f logs/$(1)/latest.pt ] && [ -f results/runs/$(1)/latest.pt ]; then \
+		mkdir -p logs/$(1) && cp results/runs/$(1)/latest.pt results/runs/$(1)/metrics.jsonl logs/$(1)/ && \
+		echo "continuing $(1) from results/runs/$(1)"; fi
 	$(PY) hive.py train --run $(1) $(2) $(RUN_FLAGS) $$([ -f logs/$(1)/latest.pt ] && echo --resume)
 endef
 
@@ -63,21 +68,55 @@ train-hive-lstm: $(STAMP)
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
 
-# The pooling ablation: the non-recurrent model with each pooling, same budget.
+# The pooling ablation: the non-recurrent model with mean, max and no pooling (attention is
+# train-hive), same budget.
 ablate-pooling: $(STAMP)
 	$(call train_run,pool-mean,--model hive --pooling mean)
 	$(call train_run,pool-max,--model hive --pooling max)
 	$(call train_run,pool-none,--model hive --pooling none)
 
+# Copy a run's checkpoint and metrics into results/ (to commit): results/runs/RUN/ and, for
+# the three models, the shipped checkpoint results/checkpoints/RUN.pt.
+publish:
+	@[ -f logs/$(RUN)/latest.pt ] || { echo "publish: no run logs/$(RUN) (give RUN=<name>)"; exit 2; }
+	mkdir -p results/runs/$(RUN) results/checkpoints
+	cp logs/$(RUN)/latest.pt logs/$(RUN)/metrics.jsonl logs/$(RUN)/config.json logs/$(RUN)/command.txt results/runs/$(RUN)/
+	cp logs/$(RUN)/latest.pt results/checkpoints/$(RUN).pt
+
+CKPTS = $(wildcard results/checkpoints/hive.pt results/checkpoints/hive-lstm.pt results/checkpoints/mlp.pt)
+EPISODES ?= 1000
+
+# Table 2 with the paper's protocol (1000 held-out episodes per row) for the shipped checkpoints.
+table: $(STAMP)
+	$(PY) hive.py table --runs $(CKPTS) --episodes $(EPISODES) --out results/table2
+
+# Success against team size (1 to 16 ants) for the shipped HIVE models; TEAM_EPISODES per size.
+TEAM_EPISODES ?= 200
+team-size: $(STAMP)
+	mkdir -p results/eval
+	for m in hive hive-lstm; do [ -f results/checkpoints/$$m.pt ] && $(PY) hive.py eval \
+		--ckpt results/checkpoints/$$m.pt --ants 1-16 --episodes $(TEAM_EPISODES) --json \
+		> results/eval/team_size_$$m.json; done; true
+
+# The README's figures from the committed results.
+plots: $(STAMP)
+	$(PY) hive.py plot --kind curves --inputs $(wildcard results/runs/*) --smooth 10 --out results/plots/curves.png
+	$(if $(wildcard results/eval/team_size_*.json),$(PY) hive.py plot --kind team-size \
+		--inputs $(wildcard results/eval/team_size_*.json) --out results/plots/team_size.png)
+	$(if $(wildcard results/table2.json),$(PY) hive.py plot --kind table --inputs results/table2.json \
+		--out results/plots/table2.png)
+
 render: $(STAMP)
 	$(PY) hive.py render --seed 0 --out results/world.png --rays
 
-# The main job on a small default: a rendered level and a short throughput run.
+# The main job on a small default (a few minutes): the shipped non-recurrent model on 100
+# held-out levels at 5 and 8 ants, and one episode as a rerun replay and a snapshot strip.
 demo: $(STAMP)
-	$(PY) hive.py render --seed 0 --out results/world.png --rays
-	$(PY) hive.py render --seed 0 --steps 100 --out results/world_after_100_steps.png
-	$(PY) hive.py bench --worlds 1024 --ants 5 --steps 50
-	@echo "demo: drawings in results/world.png and results/world_after_100_steps.png"
+	$(PY) hive.py eval --ckpt results/checkpoints/hive.pt --ants 5,8 --episodes 100 --no-compile
+	$(PY) hive.py replay --ckpt results/checkpoints/hive.pt --ants 5 --seed 5 --rays \
+		--out results/demo/episode.rrd --strip results/demo/strip.png
+	@echo "demo: replay in results/demo/episode.rrd (open it with: .venv/bin/rerun results/demo/episode.rrd)," \
+		"snapshots in results/demo/strip.png"
 
 clean:
 	rm -rf .venv .pytest_cache .benchmarks

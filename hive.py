@@ -106,8 +106,11 @@ class Eval:
     """The paper's protocol: one greedy episode of up to 1000 steps in each of --episodes
     parallel worlds, on held-out levels; success rate, worlds completed, average time left."""
 
-    ckpt: str
+    ckpt: str | None = None
     """Checkpoint written by `hive.py train` (a run's latest.pt or model_<it>.pt)."""
+    policy: Literal["checkpoint", "scripted", "random"] = "checkpoint"
+    """Who plays: the checkpoint's greedy actor, or (no --ckpt) a reference without learning:
+    the scripted push of eval.policies, or uniform random actions, on the default world."""
     ants: str = ""
     """Team size(s): 8, a range 1-16 or a list 5,8 (default: as trained)."""
     episodes: int = 1000
@@ -219,20 +222,29 @@ def parse_team_sizes(spec: str) -> list[int]:
 
 
 def run_eval(args: Eval) -> dict:
-    from eval.protocol import evaluate_checkpoint, write_rows
+    from eval.policies import random_policy, scripted_policy
+    from eval.protocol import evaluate_checkpoint, evaluation_config, run_episodes, summarize, write_rows
     from ppo.checkpoint import load_checkpoint
 
     if args.episodes < 1:
         raise ConfigError(f"--episodes ({args.episodes}) must be >= 1.")
     if args.seed < 0:
         raise ConfigError(f"--seed ({args.seed}) must be >= 0.")
-    trained_ants = load_checkpoint(args.ckpt)["infos"]["hive"]["num_ants"]
+    if (args.policy == "checkpoint") == (args.ckpt is None):
+        raise ConfigError("give --ckpt (a trained model) or --policy scripted|random (a reference), not both or neither.")
+    trained_ants = load_checkpoint(args.ckpt)["infos"]["hive"]["num_ants"] if args.ckpt else SimConfig().num_ants
     sizes = parse_team_sizes(args.ants) if args.ants else [trained_ants]
+    conditions = dict(barriers=args.barriers, min_barriers=args.min_barriers, cubes=args.cubes)
     results = []
     for A in sizes:
-        r, ep = evaluate_checkpoint(args.ckpt, A, args.episodes, args.seed, args.device, args.compile,
-                                    progress=not args.json, barriers=args.barriers, min_barriers=args.min_barriers,
-                                    cubes=args.cubes)
+        if args.ckpt:
+            r, ep = evaluate_checkpoint(args.ckpt, A, args.episodes, args.seed, args.device, args.compile,
+                                        progress=not args.json, **conditions)
+        else:
+            sim = evaluation_config(SimConfig(), A, args.seed, **conditions)
+            policy = scripted_policy(sim) if args.policy == "scripted" else random_policy(args.seed)
+            ep = run_episodes(policy, sim, args.episodes, args.device, args.compile, progress=not args.json)
+            r = {"ants": A, "model": args.policy, "pooling": None, "seed": args.seed, **summarize(ep, sim.max_steps)}
         results.append(r)
         if args.out:
             path = args.out
@@ -241,7 +253,7 @@ def run_eval(args: Eval) -> dict:
                 path = f"{stem}_ants{A}.{suffix}" if dot else f"{args.out}_ants{A}"
             write_rows(path, ep.to_rows())
         if not args.json:
-            print(f"{r['model']} ({r['pooling']}), {A} ants, seed {args.seed}: success {r['success_rate']:.3f} "
+            print(f"{r['model']}" + (f" ({r['pooling']})" if r["pooling"] else "") + f", {A} ants, seed {args.seed}: success {r['success_rate']:.3f} "
                   f"({r['completed']} / {r['episodes']}), avg. time left {r['avg_time_left']:.4f}, "
                   f"final distance {r['mean_final_distance']:.2f}, progress {r['mean_progress']:.3f}")
     out = results[0] if len(results) == 1 else {"by_ants": results}
@@ -252,7 +264,8 @@ def run_eval(args: Eval) -> dict:
 
 def run_replay(args: Replay) -> None:
     from eval.protocol import evaluation_config
-    from eval.replay import actor_policy, random_policy, record_replay, scripted_policy
+    from eval.policies import actor_policy, random_policy, scripted_policy
+    from eval.replay import record_replay
     from ppo.checkpoint import load_policy
 
     if args.episodes < 1 or args.frames < 1 or (args.max_steps is not None and args.max_steps < 1):

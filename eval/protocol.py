@@ -16,6 +16,7 @@ import torch
 from tqdm import tqdm
 
 from ppo.train import TRAIN_SEED_LIMIT
+from eval.policies import Policy, actor_policy
 from sim.config import SimConfig
 from sim.env import HiveEnv
 
@@ -61,10 +62,17 @@ def summarize(ep: Episodes, max_steps: int) -> dict:
 
 
 @torch.inference_mode()
-def run_episodes(actor, sim: SimConfig, episodes: int, device: str | torch.device = "cpu", compile: bool = False,
-                 progress: bool = True) -> Episodes:
-    """Play one greedy episode in each of ``episodes`` parallel worlds (sim already set to
-    the evaluation levels, team size and conditions)."""
+def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | torch.device = "cpu",
+                 compile: bool = False, progress: bool = True, reset=None) -> Episodes:
+    """Play one episode in each of ``episodes`` parallel worlds (sim already set to the
+    evaluation levels, team size and conditions).
+
+    Args:
+        policy: (obs, state) -> actions (B, A, 3); `eval.policies.actor_policy` for a trained
+            actor (greedy).
+        reset: called as reset() at the start and reset(done) after each step (a recurrent
+            actor's `reset`), if given.
+    """
     env = HiveEnv(sim, episodes, device=device, compile=compile)
     n, T = episodes, sim.max_steps
     start_dist = env.sim.state.level.start_dist.clone()
@@ -72,17 +80,18 @@ def run_episodes(actor, sim: SimConfig, episodes: int, device: str | torch.devic
     success = torch.zeros(n, dtype=torch.bool, device=env.device)
     steps = torch.full((n,), T, dtype=torch.long, device=env.device)
     prog = torch.zeros(n, device=env.device)
-    actor.reset()
+    reset = reset or (lambda done=None: None)
+    reset()
     obs = env.get_observations()
     for _ in tqdm(range(T), desc=f"eval {n} episodes x {sim.num_ants} ants", disable=not progress, unit="step"):
-        out = env.sim.step(actor(obs).view(n, sim.num_ants, 3))
+        out = env.sim.step(policy(obs, env.sim.state))
         obs = env.get_observations()
         ended = open_ & out.done
         success |= ended & out.terminated
         steps = torch.where(ended, out.episode_length, steps)
         prog = torch.where(ended, out.final_progress, prog)
         open_ &= ~out.done
-        actor.reset(out.done)
+        reset(out.done)
     return Episodes(success=success.cpu(), steps=steps.cpu(), final_distance=(start_dist * (1 - prog)).cpu(),
                     progress=prog.cpu())
 
@@ -115,7 +124,7 @@ def evaluate_checkpoint(path: str | Path, num_ants: int | None, episodes: int, s
 
     actor, model, trained = load_policy(path, num_ants, device)
     sim = evaluation_config(trained, trained.num_ants if num_ants is None else num_ants, seed, **conditions)
-    ep = run_episodes(actor, sim, episodes, device, compile, progress=progress)
+    ep = run_episodes(actor_policy(actor), sim, episodes, device, compile, progress=progress, reset=actor.reset)
     return {"ants": sim.num_ants, "model": model.model, "pooling": model.pooling, "seed": seed,
             **summarize(ep, sim.max_steps)}, ep
 

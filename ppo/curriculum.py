@@ -11,14 +11,18 @@ penalty alone, throughout).
 One number, the stage s from `start` to 1, sets both knobs of the levels drawn next:
 `SimConfig.goal_distance_scale` = s, and `SimConfig.ant_spawn_radius` grows geometrically
 from `spawn_radius` at s = start to the arena's diagonal (anywhere) at s = 1. The rule,
-checked after every PPO iteration: once at least `min_episodes` episodes have ended at the
-current stage and their training success rate is at least `promote_at`, s rises by `step`
-(to at most 1). Evaluation never uses the curriculum: it always plays the paper's levels.
+checked after every PPO iteration: over the latest iterations at the current stage that
+together ended at least `min_episodes` episodes (a sliding window: how the team does now,
+not while it was still learning), if the training success rate is at least `promote_at`,
+s rises by `step` (to at most 1) and the window starts empty again. Episodes that end in the
+first `settle` iterations after a rise are not counted: they may have begun at the old
+stage (`settle` = ceil(max_steps / steps_per_env): the longest episode). Evaluation never uses the curriculum: it always plays the paper's levels.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import asdict, dataclass
 
 from sim.config import require
@@ -35,7 +39,7 @@ class CurriculumConfig:
     promote_at: float = 0.5
     """Training success rate (stochastic policy) at which the stage rises."""
     min_episodes: int = 256
-    """Episodes that must end at the current stage before it can rise."""
+    """Episodes the window must hold (ended at the current stage) before the stage can rise."""
     spawn_radius: float = 5.0
     """Ant spawn radius around the MacGuffin's centre at the first stage."""
 
@@ -54,13 +58,22 @@ class CurriculumConfig:
 
 
 class Curriculum:
-    """The rule's state: the current stage and the episodes ended at it."""
+    """The rule's state: the current stage and the window of recent iterations at it."""
 
-    def __init__(self, cfg: CurriculumConfig, stage: float | None = None):
+    def __init__(self, cfg: CurriculumConfig, stage: float | None = None, settle: int = 0):
         self.cfg = cfg
         self.stage = cfg.start if stage is None else float(stage)
-        self.episodes = 0
-        self.successes = 0
+        self.settle = settle
+        self.window: deque[tuple[int, int]] = deque()  # (episodes, successes) per iteration, oldest first
+        self._skip = 0  # iterations still to ignore after a rise
+
+    @property
+    def episodes(self) -> int:
+        return sum(e for e, _ in self.window)
+
+    @property
+    def successes(self) -> int:
+        return sum(s for _, s in self.window)
 
     def knobs(self, arena_half: float) -> dict:
         """The SimConfig fields of the current stage (`sim.world.Sim.set_curriculum`'s arguments)."""
@@ -73,11 +86,16 @@ class Curriculum:
 
     def update(self, episodes: int, successes: int) -> bool:
         """Count one iteration's ended episodes; True when the stage rose."""
-        self.episodes += int(episodes)
-        self.successes += int(successes)
-        if (self.stage < 1 and self.episodes >= self.cfg.min_episodes
-                and self.successes >= self.cfg.promote_at * self.episodes):
+        if self._skip > 0:
+            self._skip -= 1
+            return False
+        self.window.append((int(episodes), int(successes)))
+        while len(self.window) > 1 and self.episodes - self.window[0][0] >= self.cfg.min_episodes:
+            self.window.popleft()  # the rest still hold enough episodes
+        n = self.episodes
+        if self.stage < 1 and n >= self.cfg.min_episodes and self.successes >= self.cfg.promote_at * n:
             self.stage = round(min(1.0, self.stage + self.cfg.step), 6)
-            self.episodes = self.successes = 0
+            self.window.clear()
+            self._skip = self.settle
             return True
         return False

@@ -97,7 +97,8 @@ class HiveRunner(OnPolicyRunner):
                          device=device)
         self.run_dir = run_dir
         self.stop_requested = False
-        self.curriculum = Curriculum(CurriculumConfig(**info.get("curriculum", {})), info.get("curriculum_stage"))
+        settle = -(-env.cfg.max_steps // ppo.steps_per_env)  # iterations the longest episode spans
+        self.curriculum = Curriculum(CurriculumConfig(**info.get("curriculum", {})), info.get("curriculum_stage"), settle)
         if self.curriculum.stage < 1:
             env.sim.set_curriculum(**self.curriculum.knobs(env.cfg.arena_half))
             env.sim.reset()  # the first episodes too

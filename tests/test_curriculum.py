@@ -62,11 +62,20 @@ def test_promotion_rule_by_hand():
     c = Curriculum(CurriculumConfig(start=0.3, step=0.25, promote_at=0.5, min_episodes=10))
     assert not c.update(8, 8)  # 8 < 10 episodes so far
     assert c.update(2, 0) and c.stage == 0.55  # 10 episodes, 8 successes >= 0.5 * 10
-    assert c.episodes == 0 and c.successes == 0  # counting starts again at the new stage
-    assert not c.update(20, 9)  # 9 < 10
-    assert c.update(0, 1) and c.stage == 0.8  # 10 of 20
+    assert c.episodes == 0 and c.successes == 0  # the window starts empty at the new stage
+    assert not c.update(20, 4)  # 4 of 20
+    assert not c.update(10, 4)  # the window drops the first 20 (10 remain, enough): 4 of 10
+    assert c.window == type(c.window)([(10, 4)])
+    assert c.update(10, 7) and c.stage == 0.8  # the latest 10 episodes: 7 successes; older failures left out
     assert c.update(10, 10) and c.stage == 1.0  # capped at 1
     assert not c.update(100, 100) and c.stage == 1.0
+
+
+def test_episodes_ending_just_after_a_rise_are_not_counted():
+    c = Curriculum(CurriculumConfig(start=0.3, step=0.1, promote_at=0.5, min_episodes=10), settle=2)
+    assert c.update(10, 10) and c.stage == 0.4
+    assert not c.update(10, 10) and not c.update(10, 10) and c.episodes == 0  # two settling iterations ignored
+    assert c.update(10, 10) and c.stage == 0.5
 
 
 def test_knobs_go_from_the_start_to_the_papers_levels():

@@ -9,7 +9,8 @@ from tensordict import TensorDict
 
 import hive
 from eval import plots
-from eval.replay import actor_policy, read_entities, read_scalars, record_replay, scripted_policy
+from eval.policies import actor_policy, scripted_policy
+from eval.replay import read_entities, read_scalars, record_replay
 from eval.table import PAPER, build_table, to_markdown, write_table
 from nets.config import ModelConfig
 from ppo.checkpoint import CheckpointError, build_models

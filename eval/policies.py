@@ -1,0 +1,67 @@
+"""Policies that play the world: (obs, state) -> actions (B, A, 3). A trained actor acts on
+the observation only; the scripted push reads the true state; random ignores both."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+from tensordict import TensorDict
+
+from sim.config import SimConfig
+from sim.state import State
+
+Policy = Callable[[TensorDict, State], torch.Tensor]
+"""(obs, state) -> actions (B, A, 3) in [-1, 1]."""
+
+
+def random_policy(seed: int = 0) -> Policy:
+    """Uniform actions in [-1, 1]^3 per ant, from its own generator."""
+    gen = torch.Generator().manual_seed(seed)
+
+    def act(obs: TensorDict, st: State) -> torch.Tensor:
+        B, A = obs["mask"].shape
+        return (torch.rand(B, A, 3, generator=gen) * 2 - 1).to(obs.device)
+    return act
+
+
+def scripted_policy(cfg: SimConfig) -> Policy:
+    """A hand-written push, from the true state: each ant walks round the MacGuffin to a
+    spot behind it (on the side away from the goal; ants spread along that side), then
+    drives towards the goal, turning to face it. Obstacles are ignored: a baseline for
+    open levels and a way to watch the physics, not a solution."""
+    back = cfg.macguffin_size / 2 + cfg.ant_radius + 0.4
+
+    def act(obs: TensorDict, st: State) -> torch.Tensor:
+        A = st.ant_pos.shape[1]
+        m = st.poly_pos[:, 0][:, None]  # (2, 1, B)
+        to_goal = st.level.goal_pos[:, None] - m
+        u = to_goal / torch.linalg.vector_norm(to_goal, dim=0).clamp_min(1e-6)  # (2, 1, B) push direction
+        n = torch.stack([-u[1], u[0]])  # left of u
+        rel = st.ant_pos - m  # (2, A, B)
+        along, side = (rel * u).sum(0), (rel * n).sum(0)  # (A, B)
+        spread = (torch.arange(A, dtype=rel.dtype, device=rel.device) - (A - 1) / 2)[:, None] * (
+            cfg.macguffin_size / max(A, 1))
+        behind = m - u * back + n * spread  # (2, A, B) this ant's pushing spot
+        # not behind yet: go round the MacGuffin on the ant's own side, wide of its corners
+        around = m - u * (back + 0.5) + n * torch.where(side >= 0, 1.0, -1.0) * (back + 1.5)
+        push = m + u * back + n * spread
+        at_back = along < -back + 0.6
+        lined_up = at_back & ((side - spread).abs() < 0.8)
+        target = torch.where(lined_up, push, torch.where(at_back, behind, around))
+        d = target - st.ant_pos
+        d = d / torch.linalg.vector_norm(d, dim=0).clamp_min(1e-6)
+        c, s = st.ant_dir  # (A, B)
+        fwd, strafe = d[0] * c + d[1] * s, -d[0] * s + d[1] * c
+        face = torch.atan2(-u[0] * s + u[1] * c, u[0] * c + u[1] * s)  # goal direction off the heading
+        turn = (2 * face).clamp(-1, 1)
+        return torch.stack([fwd, strafe, turn], dim=-1).permute(1, 0, 2)  # (B, A, 3)
+    return act
+
+
+def actor_policy(actor) -> Policy:
+    """A trained actor (ppo.checkpoint.load_policy): greedy actions."""
+    def act(obs: TensorDict, st: State) -> torch.Tensor:
+        B, A = obs["mask"].shape
+        return actor(obs).view(B, A, 3)
+    return act
