@@ -235,15 +235,19 @@ def run_eval(args: Eval) -> dict:
     trained_ants = load_checkpoint(args.ckpt)["infos"]["hive"]["num_ants"] if args.ckpt else SimConfig().num_ants
     sizes = parse_team_sizes(args.ants) if args.ants else [trained_ants]
     conditions = dict(barriers=args.barriers, min_barriers=args.min_barriers, cubes=args.cubes)
+    # several team sizes: one world of max(sizes) ant slots, the unused ones masked out, so the
+    # compiled step is built once (the active ants start as in a world of their own size)
+    slots = max(sizes) if len(sizes) > 1 else None
     results = []
     for A in sizes:
         if args.ckpt:
             r, ep = evaluate_checkpoint(args.ckpt, A, args.episodes, args.seed, args.device, args.compile,
-                                        progress=not args.json, **conditions)
+                                        progress=not args.json, slots=slots, **conditions)
         else:
             sim = evaluation_config(SimConfig(), A, args.seed, **conditions)
             policy = scripted_policy(sim) if args.policy == "scripted" else random_policy(args.seed)
-            ep = run_episodes(policy, sim, args.episodes, args.device, args.compile, progress=not args.json)
+            ep = run_episodes(policy, sim.replace(num_ants=slots or A), args.episodes, args.device, args.compile,
+                              progress=not args.json, active=A if slots else None)
             r = {"ants": A, "model": args.policy, "pooling": None, "seed": args.seed, **summarize(ep, sim.max_steps)}
         results.append(r)
         if args.out:

@@ -63,7 +63,7 @@ def summarize(ep: Episodes, max_steps: int) -> dict:
 
 @torch.inference_mode()
 def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | torch.device = "cpu",
-                 compile: bool = False, progress: bool = True, reset=None) -> Episodes:
+                 compile: bool = False, progress: bool = True, reset=None, active: int | None = None) -> Episodes:
     """Play one episode in each of ``episodes`` parallel worlds (sim already set to the
     evaluation levels, team size and conditions).
 
@@ -72,8 +72,15 @@ def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | to
             actor (greedy).
         reset: called as reset() at the start and reset(done) after each step (a recurrent
             actor's `reset`), if given.
+        active: play with only the first ``active`` of the sim's ant slots (the rest masked
+            out): one compiled step then serves every team size up to sim.num_ants. The
+            active ants start where a sim of ``active`` slots puts them (same level draws).
     """
     env = HiveEnv(sim, episodes, device=device, compile=compile)
+    if active is not None:
+        if not 1 <= active <= sim.num_ants:
+            raise ValueError(f"active = {active} is invalid: it must be in 1..{sim.num_ants} (the ant slots).")
+        env.sim.set_active(torch.arange(sim.num_ants, device=env.device).expand(episodes, -1) < active)
     n, T = episodes, sim.max_steps
     start_dist = env.sim.state.level.start_dist.clone()
     open_ = torch.ones(n, dtype=torch.bool, device=env.device)  # first episode still running
@@ -114,18 +121,23 @@ def evaluation_config(trained: SimConfig, num_ants: int, seed: int, barriers: in
 
 def evaluate_checkpoint(path: str | Path, num_ants: int | None, episodes: int, seed: int,
                         device: str | torch.device = "cpu", compile: bool = False, progress: bool = True,
-                        **conditions) -> tuple[dict, Episodes]:
+                        slots: int | None = None, **conditions) -> tuple[dict, Episodes]:
     """The protocol for one checkpoint and team size (None: as trained).
+
+    With ``slots`` (>= the team size; HIVE models only) the world has that many ant slots
+    and only the team's are active, so evaluating many team sizes compiles one step.
 
     Returns:
         (summary with ants, model, pooling and seed added, per-world episodes).
     """
     from ppo.checkpoint import load_policy
 
-    actor, model, trained = load_policy(path, num_ants, device)
-    sim = evaluation_config(trained, trained.num_ants if num_ants is None else num_ants, seed, **conditions)
-    ep = run_episodes(actor_policy(actor), sim, episodes, device, compile, progress=progress, reset=actor.reset)
-    return {"ants": sim.num_ants, "model": model.model, "pooling": model.pooling, "seed": seed,
+    actor, model, trained = load_policy(path, slots or num_ants, device)
+    team = trained.num_ants if num_ants is None else num_ants
+    sim = evaluation_config(trained, slots or team, seed, **conditions)
+    ep = run_episodes(actor_policy(actor), sim, episodes, device, compile, progress=progress, reset=actor.reset,
+                      active=team if slots else None)
+    return {"ants": team, "model": model.model, "pooling": model.pooling, "seed": seed,
             **summarize(ep, sim.max_steps)}, ep
 
 

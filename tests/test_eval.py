@@ -81,3 +81,17 @@ def test_missing_and_truncated_checkpoints(ckpts, capsys, tmp_path):
     cut.write_bytes(open(ckpts["hive"], "rb").read()[:1000])
     assert hive.main(["eval", "--ckpt", str(cut), *FAST]) == 2
     assert "truncated or not a torch file" in capsys.readouterr().err
+
+
+def test_a_team_size_list_masks_spare_slots_and_matches_each_size_alone(ckpts, capsys, tmp_path):
+    """--ants 2,4 runs one world of 4 slots (one compiled step); its 2-ant worlds start and end
+    as the worlds of a 2-slot evaluation."""
+    alone = tmp_path / "alone.jsonl"
+    hive.main(["eval", "--ckpt", ckpts["hive"], "--ants", "2", *FAST, "--out", str(alone)])
+    single = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    listed = tmp_path / "listed.jsonl"
+    hive.main(["eval", "--ckpt", ckpts["hive"], "--ants", "2,4", *FAST, "--out", str(listed)])
+    both = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["by_ants"]
+    assert [r["ants"] for r in both] == [2, 4] and both[0] == single
+    rows = lambda p: [json.loads(line) for line in p.read_text().splitlines()]  # noqa: E731
+    assert rows(tmp_path / "listed_ants2.jsonl") == rows(alone)
