@@ -257,7 +257,8 @@ def run_eval(args: Eval) -> dict:
                 path = f"{stem}_ants{A}.{suffix}" if dot else f"{args.out}_ants{A}"
             write_rows(path, ep.to_rows())
         if not args.json:
-            print(f"{r['model']}" + (f" ({r['pooling']})" if r["pooling"] else "") + f", {A} ants, seed {args.seed}: success {r['success_rate']:.3f} "
+            who = r["model"] + (f" ({r['pooling']})" if r["pooling"] else "")
+            print(f"{who}, {A} ants, seed {args.seed}: success {r['success_rate']:.3f} "
                   f"({r['completed']} / {r['episodes']}), avg. time left {r['avg_time_left']:.4f}, "
                   f"final distance {r['mean_final_distance']:.2f}, progress {r['mean_progress']:.3f}")
     out = results[0] if len(results) == 1 else {"by_ants": results}

@@ -39,11 +39,14 @@ class Episodes:
     steps: torch.Tensor  # int64, steps the episode took (max_steps when it timed out)
     final_distance: torch.Tensor  # float, MacGuffin-to-goal distance at its end
     progress: torch.Tensor  # float, 1 - d_end / d_0
+    barriers: torch.Tensor | None = None  # int64, barriers in the level (for failure analysis)
 
     def to_rows(self) -> list[dict]:
-        return [{"world": i, "success": bool(s), "steps": int(n), "final_distance": float(d), "progress": float(p)}
-                for i, (s, n, d, p) in enumerate(zip(self.success.tolist(), self.steps.tolist(),
-                                                     self.final_distance.tolist(), self.progress.tolist()))]
+        bars = self.barriers.tolist() if self.barriers is not None else [None] * len(self.success)
+        return [{"world": i, "success": bool(s), "steps": int(n), "final_distance": float(d), "progress": float(p),
+                 "barriers": b}
+                for i, (s, n, d, p, b) in enumerate(zip(self.success.tolist(), self.steps.tolist(),
+                                                        self.final_distance.tolist(), self.progress.tolist(), bars))]
 
 
 def summarize(ep: Episodes, max_steps: int) -> dict:
@@ -58,6 +61,9 @@ def summarize(ep: Episodes, max_steps: int) -> dict:
         "avg_time_left": float(time_left[ep.success].mean()) if k else 0.0,
         "mean_final_distance": float(ep.final_distance.float().mean()) if n else 0.0,
         "mean_progress": float(ep.progress.float().mean()) if n else 0.0,
+        **({"by_barriers": {str(b): {"episodes": int((ep.barriers == b).sum()),
+                                     "success_rate": float(ep.success[ep.barriers == b].float().mean())}
+                            for b in sorted(set(ep.barriers.tolist()))}} if ep.barriers is not None else {}),
     }
 
 
@@ -83,6 +89,7 @@ def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | to
         env.sim.set_active(torch.arange(sim.num_ants, device=env.device).expand(episodes, -1) < active)
     n, T = episodes, sim.max_steps
     start_dist = env.sim.state.level.start_dist.clone()
+    barriers = env.sim.state.level.poly_active[1 + sim.num_cubes:].sum(0)
     open_ = torch.ones(n, dtype=torch.bool, device=env.device)  # first episode still running
     success = torch.zeros(n, dtype=torch.bool, device=env.device)
     steps = torch.full((n,), T, dtype=torch.long, device=env.device)
@@ -100,7 +107,7 @@ def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | to
         open_ &= ~out.done
         reset(out.done)
     return Episodes(success=success.cpu(), steps=steps.cpu(), final_distance=(start_dist * (1 - prog)).cpu(),
-                    progress=prog.cpu())
+                    progress=prog.cpu(), barriers=barriers.cpu())
 
 
 def evaluation_config(trained: SimConfig, num_ants: int, seed: int, barriers: int | None = None,

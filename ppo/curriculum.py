@@ -5,8 +5,8 @@ levels only, for 1.6e9 steps).
 Why: on the paper's levels the ants spawn anywhere in the 40 x 40 arena, one ant alone
 barely moves the MacGuffin, and random actions almost never bring several to push it
 together, so the reward is the stationary penalty at every step and PPO has nothing to
-learn from (measured: 1.4M env-steps of `hive.py train` with reward -0.001 per step, the
-penalty alone, throughout).
+learn from (measured: with only the goal moved nearer, 1.44M env-steps of `hive.py train`
+at -0.001 reward per step, the penalty alone, and no success; README, "The level curriculum").
 
 One number, the stage s from `start` to 1, sets both knobs of the levels drawn next:
 `SimConfig.goal_distance_scale` = s, and `SimConfig.ant_spawn_radius` grows geometrically
@@ -16,7 +16,8 @@ together ended at least `min_episodes` episodes (a sliding window: how the team 
 not while it was still learning), if the training success rate is at least `promote_at`,
 s rises by `step` (to at most 1) and the window starts empty again. Episodes that end in the
 first `settle` iterations after a rise are not counted: they may have begun at the old
-stage (`settle` = ceil(max_steps / steps_per_env): the longest episode). Evaluation never uses the curriculum: it always plays the paper's levels.
+stage (`settle` = ceil(max_steps / steps_per_env): the longest episode). Evaluation never
+uses the curriculum: it always plays the paper's levels.
 """
 
 from __future__ import annotations

@@ -195,7 +195,8 @@ def train(args: TrainArgs) -> Path:
         num_ants, min_active = parse_ants(args.ants)
         sim = args.sim.replace(num_ants=num_ants, min_active_ants=min_active, seed=args.seed)
         info = {"run": args.run, "model": args.net.to_dict(), "ppo": args.ppo.to_dict(), "sim": asdict(sim),
-                "curriculum": args.curriculum.to_dict(), "num_ants": num_ants, "ants": args.ants, "worlds": args.worlds, "seed": args.seed}
+                "curriculum": args.curriculum.to_dict(), "num_ants": num_ants, "ants": args.ants,
+                "worlds": args.worlds, "seed": args.seed}
 
     _, _, sim = configs({"infos": {"hive": info}})
     done_iterations = 0 if ckpt is None else ckpt["iter"] + 1

@@ -36,6 +36,10 @@ def test_summary_of_hand_made_episodes():
     assert s["success_rate"] == 0.5 and s["completed"] == 2 and s["episodes"] == 4
     assert s["avg_time_left"] == pytest.approx((0.8 + 0.4) / 2)  # over successful episodes only
     assert s["mean_final_distance"] == pytest.approx(7.875) and s["mean_progress"] == pytest.approx(0.6)
+    assert "by_barriers" not in s
+    split = summarize(Episodes(ep.success, ep.steps, ep.final_distance, ep.progress, torch.tensor([0, 2, 2, 2])), 1000)
+    assert split["by_barriers"] == {"0": {"episodes": 1, "success_rate": 1.0},
+                                    "2": {"episodes": 3, "success_rate": pytest.approx(1 / 3)}}
     none = Episodes(success=torch.zeros(2, dtype=torch.bool), steps=torch.full((2,), 1000),
                     final_distance=torch.ones(2), progress=torch.zeros(2))
     assert summarize(none, 1000)["avg_time_left"] == 0.0
@@ -56,6 +60,7 @@ def test_eval_is_deterministic_and_counts_each_world_once(ckpts, capsys, tmp_pat
     per_episode = [json.loads(line) for line in rows.read_text().splitlines()]
     assert len(per_episode) == 6 and sum(r["success"] for r in per_episode) == runs[0]["completed"]
     assert all(1 <= r["steps"] <= 40 for r in per_episode)  # the first episode only, within max_steps
+    assert all(r["barriers"] in (0, 1) for r in per_episode)  # the test world has one barrier slot
 
 
 def test_team_size_list_and_conditions(ckpts, capsys):
