@@ -324,7 +324,7 @@ def run_plot(args: Plot) -> None:
                 raise ConfigError(f"--smooth ({args.smooth}) must be >= 1.")
             path = plots.plot_training_curves(args.inputs, out, args.labels or None, args.smooth)
         elif args.kind == "team-size":
-            labels = args.labels or [Path(p).stem for p in args.inputs]
+            labels = args.labels or [Path(p).stem.removeprefix("team_size_") for p in args.inputs]
             path = plots.plot_team_size({lab: plots.read_team_size(p) for lab, p in zip(labels, args.inputs)}, out,
                                         args.trained_ants or None)
         else:

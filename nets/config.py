@@ -29,6 +29,9 @@ class ModelConfig:
     """Joint MLP baseline: hidden layers."""
     init_std: float = 1.0
     """Initial action std, one per action dimension shared by all ants."""
+    max_std: float | None = None
+    """Cap on the action std (None: none). Actions are clipped to [-1, 1], so above ~1 a larger
+    std only makes them bang-bang; the entropy bonus grew it from 1 to 30 in our first hive run."""
     obs_normalization: bool = False
     """Normalise per-ant features with running statistics (ours are already scaled to about [-1, 1])."""
     bf16: bool = False
@@ -46,6 +49,7 @@ class ModelConfig:
         need(self.mlp_width_per_ant >= 1 and self.mlp_layers >= 1, "mlp_width_per_ant",
              "mlp_width_per_ant and mlp_layers must be >= 1")
         need(self.init_std > 1e-3, "init_std", "it must be > 1e-3")
+        need(self.max_std is None or self.max_std >= self.init_std, "max_std", "it must be None or >= init_std")
 
     def actor_critic(self) -> tuple[dict, dict]:
         """Fresh rsl-rl ``actor`` and ``critic`` dicts (rsl-rl mutates what it is given)."""
@@ -56,7 +60,7 @@ class ModelConfig:
         else:
             net = {"class_name": "nets.hive:HiveModel", "width": self.width, "heads": self.heads,
                    "pooling": self.pooling, "recurrent": self.model == "hive-lstm", **common}
-        dist = {"class_name": "nets.distribution:AntGaussian", "init_std": self.init_std}
+        dist = {"class_name": "nets.distribution:AntGaussian", "init_std": self.init_std, "max_std": self.max_std}
         return {**net, "distribution_cfg": dist}, dict(net)
 
     def to_dict(self) -> dict:

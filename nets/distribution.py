@@ -23,14 +23,20 @@ class AntGaussian(Distribution):
         output_dim: Action dimensions per ant (3: forward, strafe, turn).
         init_std: Initial standard deviation of every dimension.
         min_std: Lower clamp of the std (keeps the log-probability finite).
+        max_std: Upper clamp of the std, or None. The world clips actions to [-1, 1], so a std
+            far above 1 only makes them bang-bang, and with an entropy bonus nothing else stops
+            it growing.
     """
 
-    def __init__(self, output_dim: int, init_std: float = 1.0, min_std: float = 1e-3) -> None:
+    def __init__(self, output_dim: int, init_std: float = 1.0, min_std: float = 1e-3,
+                 max_std: float | None = None) -> None:
         super().__init__(output_dim)
-        if not init_std > min_std > 0:
-            raise ValueError(f"AntGaussian needs init_std > min_std > 0; got init_std={init_std}, min_std={min_std}.")
+        if not init_std > min_std > 0 or (max_std is not None and not max_std >= init_std):
+            raise ValueError(f"AntGaussian needs max_std >= init_std > min_std > 0; got init_std={init_std}, "
+                             f"min_std={min_std}, max_std={max_std}.")
         self.log_std = nn.Parameter(torch.full((output_dim,), math.log(init_std)))
         self.min_log_std = math.log(min_std)
+        self.max_log_std = math.log(max_std) if max_std is not None else None
         self._mean = self._std = self._mask = None
 
     def update(self, mean: torch.Tensor, mask: torch.Tensor | None = None) -> None:
@@ -43,7 +49,7 @@ class AntGaussian(Distribution):
         mean = mean.float()
         *lead, n = mean.shape
         self._mean = mean.view(*lead, n // self.output_dim, self.output_dim)  # (..., A, 3)
-        self._std = self.log_std.clamp_min(self.min_log_std).exp()  # (3,)
+        self._std = self.log_std.clamp(self.min_log_std, self.max_log_std).exp()  # (3,)
         self._mask = (torch.ones(self._mean.shape[:-1], device=mean.device) if mask is None
                       else mask.to(mean.dtype))  # (..., A)
 

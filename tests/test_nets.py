@@ -117,6 +117,19 @@ def test_log_prob_and_entropy_count_active_ants_only():
     assert torch.allclose(actor.get_kl_divergence(old, old), torch.zeros(2), atol=1e-6)
 
 
+def test_max_std_caps_the_std_and_stops_the_entropy_pushing_it():
+    actor, _ = build_models(ModelConfig(width=16, heads=2, max_std=1.0), 3, 70)
+    with torch.no_grad():
+        actor.distribution.log_std.copy_(torch.tensor([2.0, -0.5, 0.0]))
+    actor(make_obs(2, 3), stochastic_output=True)
+    torch.testing.assert_close(actor.output_std.view(2, 3, 3)[0, 0], torch.tensor([1.0, math.exp(-0.5), 1.0]))
+    actor.output_entropy.sum().backward()
+    grad = actor.distribution.log_std.grad
+    assert grad[0] == 0 and grad[1] > 0  # above the cap the entropy bonus no longer raises it
+    with pytest.raises(ConfigError, match="ModelConfig.max_std = 0.5 is invalid"):
+        ModelConfig(max_std=0.5)
+
+
 @pytest.mark.parametrize("model", ["hive", "hive-lstm"])
 def test_a_five_ant_model_loads_and_acts_with_eight(model):
     a5, c5 = models(model, A=5)
