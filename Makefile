@@ -110,10 +110,11 @@ render: $(STAMP)
 	$(PY) hive.py render --seed 0 --out results/world.png --rays
 
 # The main job on a small default (a few minutes): the shipped non-recurrent model on 100
-# held-out levels at 5 and 8 ants, and one episode as a rerun replay and a snapshot strip.
+# held-out levels at 5 and 8 ants, and one episode (world 10, a success) as a rerun replay
+# and a snapshot strip.
 demo: $(STAMP)
 	$(PY) hive.py eval --ckpt results/checkpoints/hive.pt --ants 5,8 --episodes 100
-	$(PY) hive.py replay --ckpt results/checkpoints/hive.pt --ants 5 --seed 5 --rays \
+	$(PY) hive.py replay --ckpt results/checkpoints/hive.pt --ants 5 --seed 5 --world 10 --rays \
 		--out results/demo/episode.rrd --strip results/demo/strip.png
 	@echo "demo: replay in results/demo/episode.rrd (open it with: .venv/bin/rerun results/demo/episode.rrd)," \
 		"snapshots in results/demo/strip.png"
