@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 .PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-lstm \
-	train-mlp ablate-pooling publish table team-size plots render demo clean
+	train-mlp ablate-pooling save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -75,12 +75,15 @@ ablate-pooling: $(STAMP)
 	$(call train_run,pool-max,--model hive --pooling max)
 	$(call train_run,pool-none,--model hive --pooling none)
 
-# Copy a run's checkpoint and metrics into results/ (to commit): results/runs/RUN/ and, for
-# the three models, the shipped checkpoint results/checkpoints/RUN.pt.
-publish:
-	@[ -f logs/$(RUN)/latest.pt ] || { echo "publish: no run logs/$(RUN) (give RUN=<name>)"; exit 2; }
-	mkdir -p results/runs/$(RUN) results/checkpoints
+# Copy a run's checkpoint and metrics into results/runs/RUN/ (to commit, so a fresh clone
+# continues it); `publish` also ships it as results/checkpoints/RUN.pt (what `make table` reads).
+save-run:
+	@[ -f logs/$(RUN)/latest.pt ] || { echo "save-run: no run logs/$(RUN) (give RUN=<name>)"; exit 2; }
+	mkdir -p results/runs/$(RUN)
 	cp logs/$(RUN)/latest.pt logs/$(RUN)/metrics.jsonl logs/$(RUN)/config.json logs/$(RUN)/command.txt results/runs/$(RUN)/
+
+publish: save-run
+	mkdir -p results/checkpoints
 	cp logs/$(RUN)/latest.pt results/checkpoints/$(RUN).pt
 
 CKPTS = $(wildcard results/checkpoints/hive.pt results/checkpoints/hive-lstm.pt results/checkpoints/mlp.pt)

@@ -145,7 +145,7 @@ class Replay:
     ckpt: str | None = None
     """Checkpoint whose greedy actor plays (default: --policy)."""
     policy: Literal["scripted", "random"] = "scripted"
-    """Without --ckpt: a hand-written push (eval.replay.scripted_policy) or uniform random actions."""
+    """Without --ckpt: a hand-written push (eval.policies.scripted_policy) or uniform random actions."""
     ants: int | None = None
     """Team size (default: as trained, or 5)."""
     seed: int = 5

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+
 import numpy as np
 import torch
 from tensordict import TensorDict
@@ -32,6 +33,7 @@ from sim import physics
 from sim.config import SimConfig
 from sim.state import State
 from sim.world import Sim
+
 
 @dataclass
 class ReplaySummary:
@@ -81,7 +83,7 @@ def record_replay(cfg: SimConfig, policy: Policy, out: str | Path, episodes: int
     sim = Sim(cfg, 1, device=device, world_offset=world)
     rec = rr.RecordingStream("hive-torch", recording_id=f"{out.stem}")
     rec.save(str(out))
-    L, K1 = cfg.arena_half, 1 + cfg.num_cubes
+    L = cfg.arena_half
     rec.log("world/arena", rr.LineStrips2D([[[-L, -L], [L, -L], [L, L], [-L, L], [-L, -L]]], colors=[[68, 68, 68]]),
             static=True)
     if actor is not None:

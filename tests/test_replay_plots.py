@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-import torch
 from tensordict import TensorDict
 
 import hive
@@ -16,7 +15,7 @@ from nets.config import ModelConfig
 from ppo.checkpoint import CheckpointError, build_models
 from ppo.config import PPOConfig
 from ppo.train import TrainArgs, train
-from sim.config import ConfigError, SimConfig
+from sim.config import SimConfig
 from sim.scene import make_scene
 from sim.world import Sim
 
@@ -76,8 +75,7 @@ def test_replay_of_a_hive_actor_logs_attention_that_sums_to_one(tmp_path):
     cfg = QUICK.replace(num_ants=4)
     actor, _ = build_models(ModelConfig(width=16, heads=2), 4, cfg.obs_dim)
     actor.eval()
-    cfg_3 = cfg  # one world, all 4 ants active
-    r = record_replay(cfg_3, actor_policy(actor), tmp_path / "a.rrd", max_total_steps=12, actor=actor)
+    r = record_replay(cfg, actor_policy(actor), tmp_path / "a.rrd", max_total_steps=12, actor=actor)
     att = read_scalars(r.path, "policy/attention")
     assert len(att) == 12 and all(len(v) == 4 for v in att.values())
     assert all(sum(v) == pytest.approx(1.0, abs=1e-5) for v in att.values())
