@@ -48,7 +48,7 @@ train: $(STAMP)
 # The paper's experiments (README, "Results"): the three models with 5 ants on the full
 # world, one env-step budget each (ITERS x 512 worlds x 32 steps), a level curriculum from
 # stage 0.3, width 64, bf16. Each target continues its run where it stopped: from
-# logs/<run>/latest.pt, or on a fresh clone from the copy `make publish RUN=<run>` committed
+# logs/<run>/latest.pt, or on a fresh clone from the copy `make save-run RUN=<run>` committed
 # under results/runs/<run>/.
 ITERS ?= 2000
 RUN_FLAGS = --ants 5 --worlds 512 --iterations $(ITERS) --width 64 --bf16 --seed 1 --curriculum.start 0.3
