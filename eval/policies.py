@@ -33,15 +33,16 @@ def scripted_policy(cfg: SimConfig) -> Policy:
     back = cfg.macguffin_size / 2 + cfg.ant_radius + 0.4
 
     def act(obs: TensorDict, st: State) -> torch.Tensor:
-        A = st.ant_pos.shape[1]
         m = st.poly_pos[:, 0][:, None]  # (2, 1, B)
         to_goal = st.level.goal_pos[:, None] - m
         u = to_goal / torch.linalg.vector_norm(to_goal, dim=0).clamp_min(1e-6)  # (2, 1, B) push direction
         n = torch.stack([-u[1], u[0]])  # left of u
         rel = st.ant_pos - m  # (2, A, B)
         along, side = (rel * u).sum(0), (rel * n).sum(0)  # (A, B)
-        spread = (torch.arange(A, dtype=rel.dtype, device=rel.device) - (A - 1) / 2)[:, None] * (
-            cfg.macguffin_size / max(A, 1))
+        # spread the active ants (their rank among the active, not their slot) along the back side
+        on = st.ant_active.to(rel.dtype)  # (A, B)
+        n_on = on.sum(0).clamp_min(1)  # (B,)
+        spread = (on.cumsum(0) - 1 - (n_on - 1) / 2) * (cfg.macguffin_size / n_on)  # (A, B)
         behind = m - u * back + n * spread  # (2, A, B) this ant's pushing spot
         # not behind yet: go round the MacGuffin on the ant's own side, wide of its corners
         around = m - u * (back + 0.5) + n * torch.where(side >= 0, 1.0, -1.0) * (back + 1.5)

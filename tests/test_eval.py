@@ -100,3 +100,15 @@ def test_a_team_size_list_masks_spare_slots_and_matches_each_size_alone(ckpts, c
     assert [r["ants"] for r in both] == [2, 4] and both[0] == single
     rows = lambda p: [json.loads(line) for line in p.read_text().splitlines()]  # noqa: E731
     assert rows(tmp_path / "listed_ants2.jsonl") == rows(alone)
+
+
+def test_the_scripted_reference_with_masked_slots_matches_its_team_alone():
+    from eval.policies import scripted_policy
+    from eval.protocol import evaluation_config, run_episodes
+
+    cfg = evaluation_config(SimConfig(num_cubes=1, max_barriers=1, max_steps=60), 2, seed=5)
+    alone = run_episodes(scripted_policy(cfg), cfg, 4, progress=False)
+    slots = cfg.replace(num_ants=4)
+    masked = run_episodes(scripted_policy(slots), slots, 4, progress=False, active=2)
+    assert alone.steps.tolist() == masked.steps.tolist()
+    torch.testing.assert_close(alone.progress, masked.progress)
