@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 .PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-lstm \
-	train-mlp ablate-pooling save-run publish table team-size plots render demo clean
+	train-mlp train-hive-maxstd ablate-pooling save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -68,6 +68,11 @@ train-hive-lstm: $(STAMP)
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
 
+# A second round, started: the non-recurrent model with the action std capped at 1 (README,
+# "Why it falls short"); the same flags otherwise.
+train-hive-maxstd: $(STAMP)
+	$(call train_run,hive-maxstd,--model hive --max-std 1.0)
+
 # The pooling ablation: the non-recurrent model with mean, max and no pooling (attention is
 # train-hive), same budget.
 ablate-pooling: $(STAMP)
@@ -89,20 +94,24 @@ publish: save-run
 CKPTS = $(wildcard results/checkpoints/hive.pt results/checkpoints/hive-lstm.pt results/checkpoints/mlp.pt)
 EPISODES ?= 1000
 
-# Table 2 with the paper's protocol (1000 held-out episodes per row) for the shipped checkpoints.
+# Table 2 with the paper's protocol (1000 held-out episodes per row) for the shipped checkpoints;
+# rows of results/table2.json whose checkpoint is unchanged (SHA-256) are kept, not rerun.
 table: $(STAMP)
 	$(PY) hive.py table --runs $(CKPTS) --episodes $(EPISODES) --out results/table2
 
-# Success against team size (1 to 16 ants) for the shipped HIVE models; TEAM_EPISODES per size.
+# Success against team size (1 to 16 ants) for the shipped HIVE models; TEAM_EPISODES per size
+# (TEAM_MODELS=hive-lstm redoes one model only).
 TEAM_EPISODES ?= 200
+TEAM_MODELS ?= hive hive-lstm
 team-size: $(STAMP)
 	mkdir -p results/eval
-	for m in hive hive-lstm; do [ -f results/checkpoints/$$m.pt ] && $(PY) hive.py eval \
+	for m in $(TEAM_MODELS); do [ -f results/checkpoints/$$m.pt ] && $(PY) hive.py eval \
 		--ckpt results/checkpoints/$$m.pt --ants 1-16 --episodes $(TEAM_EPISODES) --json \
 		> results/eval/team_size_$$m.json; done; true
 
 # The README's figures from the committed results.
 plots: $(STAMP)
+	$(PY) hive.py runs --inputs $(wildcard results/runs/*) --last 100 --out results/runs.md
 	$(PY) hive.py plot --kind curves --inputs $(wildcard results/runs/*) --smooth 10 --out results/plots/curves.png
 	$(if $(wildcard results/eval/team_size_*.json),$(PY) hive.py plot --kind team-size \
 		--inputs $(wildcard results/eval/team_size_*.json) --out results/plots/team_size.png)

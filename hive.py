@@ -11,6 +11,7 @@ Examples:
     python hive.py eval --ckpt logs/hive/latest.pt --ants 5,8 --episodes 1000 --json
     python hive.py table --runs results/checkpoints/hive.pt results/checkpoints/mlp.pt --episodes 1000
     python hive.py plot --kind curves --inputs logs/hive logs/mlp --smooth 10
+    python hive.py runs --inputs results/runs/hive results/runs/hive-lstm --last 100
     python hive.py replay --ckpt results/checkpoints/hive.pt --ants 8 --out episode.rrd --strip strip.png
     python hive.py replay --policy scripted --rays --out scripted.rrd
 
@@ -93,6 +94,8 @@ class Bench:
     split of an iteration, the model's FLOPs per env-step and a matmul peak, all in this run."""
     iterations: int = 3
     """--train: timed iterations (after one warm-up iteration)."""
+    compile_networks: bool = False
+    """--train: compile the actor and critic (rsl-rl's torch_compile_mode)."""
     net: Annotated[ModelConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=ModelConfig)
     """--train: the model (flags --model, --pooling, --width, --bf16, ...)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
@@ -181,6 +184,9 @@ class Table:
     """Evaluation seed."""
     out: str = "results/table2"
     """Writes OUT.md and OUT.json."""
+    reuse: bool = True
+    """Keep the rows of an existing OUT.json whose checkpoint (by SHA-256), episodes and seed
+    are unchanged instead of evaluating them again (--no-reuse evaluates every row)."""
     device: str = "cpu"
     """Torch device."""
     compile: bool = True
@@ -204,6 +210,19 @@ class Plot:
     """curves: trailing moving average over this many iterations."""
     trained_ants: int = 5
     """team-size: the training team size, marked on the plot (0: none)."""
+
+
+@dataclass
+class Runs:
+    """A table of training runs (from their folders): iterations, env-steps, wall time,
+    env-steps/s, when the curriculum reached the paper's levels, training success at the end."""
+
+    inputs: list[str]
+    """Run folders written by `hive.py train` (logs/NAME or results/runs/NAME)."""
+    last: int = 100
+    """Training success and policy std over each run's last LAST iterations."""
+    out: str | None = None
+    """Also write the markdown table here (and OUT with .json for the summaries)."""
 
 
 def parse_team_sizes(spec: str) -> list[int]:
@@ -306,11 +325,40 @@ def run_table(args: Table) -> dict:
     def evaluate(ckpt: str, ants: int) -> dict:
         return evaluate_checkpoint(ckpt, ants, args.episodes, args.seed, args.device, args.compile)[0]
 
-    table = build_table(args.runs, args.episodes, args.seed, evaluate)
+    previous, old = None, Path(args.out).with_suffix(".json")
+    if args.reuse and old.is_file():
+        try:
+            previous = json.loads(old.read_text())
+        except json.JSONDecodeError:
+            print(f"{old} is not valid JSON; evaluating every row again.", file=sys.stderr)
+    table = build_table(args.runs, args.episodes, args.seed, evaluate, previous)
+    kept = [r["key"] for r in table["rows"] if r["reused"]]
+    if kept:
+        print(f"kept from {old} (same checkpoint, episodes and seed): {', '.join(kept)}")
     md, js = write_table(table, args.out)
     print(to_markdown(table), end="")
     print(f"wrote {md} and {js}")
     return table
+
+
+def run_runs(args: Runs) -> list[dict]:
+    from eval.runs import runs_markdown, summarize_run
+
+    if args.last < 1:
+        raise ConfigError(f"--last ({args.last}) must be >= 1.")
+    try:
+        summaries = [summarize_run(p, args.last) for p in args.inputs]
+    except (FileNotFoundError, KeyError, ValueError, json.JSONDecodeError) as e:
+        raise ConfigError(f"--inputs cannot be read as training runs: {type(e).__name__}: {e}") from None
+    md = runs_markdown(summaries)
+    print(md, end="")
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(md)
+        out.with_suffix(".json").write_text(json.dumps(summaries, indent=2) + "\n")
+        print(f"wrote {out} and {out.with_suffix('.json')}")
+    return summaries
 
 
 def run_plot(args: Plot) -> None:
@@ -415,7 +463,8 @@ def _bench_train(args: Bench, cfg: SimConfig) -> dict:
 
     if args.iterations < 1:
         raise ConfigError(f"--iterations ({args.iterations}) must be >= 1.")
-    r = bench_train(cfg, args.worlds, args.net, args.ppo, args.iterations, args.device, args.compile)
+    r = bench_train(cfg, args.worlds, args.net, args.ppo, args.iterations, args.device, args.compile,
+                    compile_networks=args.compile_networks)
     if args.json:
         print(json.dumps(r))
         return r
@@ -439,7 +488,7 @@ def run_train(args: TrainArgs) -> None:
 
 
 COMMANDS = {"render": (Render, run_render), "bench": (Bench, run_bench), "train": (TrainArgs, run_train),
-            "eval": (Eval, run_eval), "table": (Table, run_table), "plot": (Plot, run_plot),
+            "eval": (Eval, run_eval), "table": (Table, run_table), "plot": (Plot, run_plot), "runs": (Runs, run_runs),
             "replay": (Replay, run_replay)}
 
 

@@ -3,6 +3,7 @@ the paper's numbers beside ours (markdown and JSON)."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Callable
@@ -31,20 +32,41 @@ def checkpoints_by_model(paths: list[str]) -> dict[str, str]:
     return found
 
 
-def build_table(paths: list[str], episodes: int, seed: int, evaluate: Callable[[str, int], dict]) -> dict:
+def file_sha256(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes: what identifies a checkpoint when rows are reused."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def build_table(paths: list[str], episodes: int, seed: int, evaluate: Callable[[str, int], dict],
+                previous: dict | None = None) -> dict:
     """Evaluate each row whose model has a checkpoint among ``paths``.
 
     Args:
         evaluate: (checkpoint, ants) -> the protocol's summary (eval.protocol.evaluate_checkpoint).
+        previous: an earlier table (this function's output); a row of it is kept instead of
+            evaluated again when its checkpoint has the same SHA-256 and the table the same
+            episodes and seed (the protocol is deterministic: greedy actions, seeded levels).
     """
     ckpts = checkpoints_by_model(paths)
+    sha = {model: file_sha256(p) for model, p in ckpts.items()}
+    old = {}
+    if previous is not None and previous.get("episodes") == episodes and previous.get("seed") == seed:
+        old = {r["key"]: r for r in previous.get("rows", []) if r.get("ours") and r.get("checkpoint_sha256")}
     rows = []
     for key, label, model, ants, success, completed, time_left in PAPER:
-        ours = None
+        ours, reused = None, False
         if model in ckpts:
-            r = evaluate(ckpts[model], ants)
-            ours = {k: r[k] for k in ("success_rate", "completed", "episodes", "avg_time_left")}
+            if key in old and old[key]["checkpoint_sha256"] == sha[model]:
+                ours, reused = old[key]["ours"], True
+            else:
+                r = evaluate(ckpts[model], ants)
+                ours = {k: r[k] for k in ("success_rate", "completed", "episodes", "avg_time_left")}
         rows.append({"key": key, "label": label, "model": model, "ants": ants, "checkpoint": ckpts.get(model),
+                     "checkpoint_sha256": sha.get(model), "reused": reused,
                      "ours": ours, "paper": {"success_rate": success, "completed": completed,
                                              "episodes": PAPER_EPISODES, "avg_time_left": time_left}})
     return {"episodes": episodes, "seed": seed, "rows": rows}

@@ -58,7 +58,7 @@ class _Timers:
 
 
 def bench_train(sim: SimConfig, worlds: int, model: ModelConfig, ppo: PPOConfig, iterations: int = 3,
-                device: str = "cpu", compile: bool = True, sim_steps: int = 30) -> dict:
+                device: str = "cpu", compile: bool = True, sim_steps: int = 30, compile_networks: bool = False) -> dict:
     """Run ``iterations`` timed training iterations (after one warm-up) and report the split."""
     dev = torch.device(device)
     B, T = worlds, ppo.steps_per_env
@@ -82,7 +82,7 @@ def bench_train(sim: SimConfig, worlds: int, model: ModelConfig, ppo: PPOConfig,
     # 3. full iterations, phases timed
     info = {"run": "bench", "model": model.to_dict(), "ppo": ppo.to_dict(), "sim": {}, "num_ants": sim.num_ants,
             "ants": str(sim.num_ants), "worlds": B, "seed": 0}
-    runner = HiveRunner(env, info, None, device)
+    runner = HiveRunner(env, info, None, device, compile_networks=compile_networks)
     alg, timers = runner.alg, _Timers(dev)
     env.step = timers.wrap(env.step, "sim")
     alg.act = timers.wrap(alg.act, "policy")
@@ -100,6 +100,7 @@ def bench_train(sim: SimConfig, worlds: int, model: ModelConfig, ppo: PPOConfig,
     per_it = total / iterations
 
     # 4. one more iteration to count the networks' FLOPs
+    alg.actor, alg.critic = alg._raw_actor, alg._raw_critic  # count in eager mode (same FLOPs, compiled or not)
     with FlopCounterMode(display=False) as counter:
         runner.learn(1)
     flops = counter.get_total_flops()
@@ -109,7 +110,8 @@ def bench_train(sim: SimConfig, worlds: int, model: ModelConfig, ppo: PPOConfig,
     other = per_it - sum(split.values())
     return {
         "worlds": B, "ants": sim.num_ants, "model": model.model, "pooling": model.pooling, "width": model.width,
-        "bf16": model.bf16, "steps_per_env": T, "epochs": ppo.epochs, "minibatches": ppo.minibatches,
+        "bf16": model.bf16, "compile_networks": compile_networks, "steps_per_env": T, "epochs": ppo.epochs,
+        "minibatches": ppo.minibatches,
         "device": str(dev), "threads": torch.get_num_threads(), "parameters": params,
         "env_steps_per_s": sim_only,
         "train_env_steps_per_s": B * T / per_it,

@@ -61,8 +61,13 @@ class PPOConfig:
         return asdict(self)
 
 
-def runner_dict(model: ModelConfig, ppo: PPOConfig, run_name: str) -> dict:
-    """A fresh rsl-rl OnPolicyRunner config (rsl-rl mutates the dict it is given)."""
+def runner_dict(model: ModelConfig, ppo: PPOConfig, run_name: str, compile_networks: bool = False) -> dict:
+    """A fresh rsl-rl OnPolicyRunner config (rsl-rl mutates the dict it is given).
+
+    Args:
+        compile_networks: torch.compile the actor and critic (rsl-rl's torch_compile_mode
+            'default'); a speed choice, not a hyperparameter, so it is not stored in checkpoints.
+    """
     actor, critic = model.actor_critic()
     return {
         "num_steps_per_env": ppo.steps_per_env,
@@ -70,6 +75,7 @@ def runner_dict(model: ModelConfig, ppo: PPOConfig, run_name: str) -> dict:
         "run_name": run_name,
         "logger": "tensorboard",
         "check_for_nan": True,
+        "torch_compile_mode": "default" if compile_networks else None,
         "obs_groups": {"actor": ["ants", "mask"], "critic": ["ants", "mask"]},
         "actor": actor,
         "critic": critic,

@@ -55,6 +55,9 @@ class TrainArgs:
     """Continue the run from its latest.pt (configs come from the checkpoint)."""
     compile: bool = True
     """Compile the simulation step (about 2 min the first time on 2 cores, cached after)."""
+    compile_networks: bool = False
+    """Compile the actor and critic too (rsl-rl's torch_compile_mode; a speed choice, free to
+    change on --resume)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO settings."""
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
@@ -89,12 +92,12 @@ class HiveRunner(OnPolicyRunner):
     """rsl-rl's runner, saving atomically with our configs inside, plus a metrics file."""
 
     def __init__(self, env: HiveEnv, info: dict, run_dir: Path | None, device: str,
-                 env_steps: int = 0, wall_s: float = 0.0):
+                 env_steps: int = 0, wall_s: float = 0.0, compile_networks: bool = False):
         self.info = info
         self.env_steps, self.wall_s = env_steps, wall_s
         model, ppo = ModelConfig(**info["model"]), PPOConfig(**info["ppo"])
-        super().__init__(env, runner_dict(model, ppo, info["run"]), log_dir=str(run_dir) if run_dir else None,
-                         device=device)
+        super().__init__(env, runner_dict(model, ppo, info["run"], compile_networks),
+                         log_dir=str(run_dir) if run_dir else None, device=device)
         self.run_dir = run_dir
         self.stop_requested = False
         settle = -(-env.cfg.max_steps // ppo.steps_per_env)  # iterations the longest episode spans
@@ -219,7 +222,7 @@ def train(args: TrainArgs) -> Path:
             f.write(" ".join(["python", *sys.argv]) + "\n")
     runner = HiveRunner(env, info, run_dir if is_main else None, device,
                         env_steps=0 if ckpt is None else info["env_steps"],
-                        wall_s=0.0 if ckpt is None else info["wall_s"])
+                        wall_s=0.0 if ckpt is None else info["wall_s"], compile_networks=args.compile_networks)
     if ckpt is not None:
         runner.alg.load(ckpt, None, strict=True)
         runner.current_learning_iteration = ckpt["iter"]

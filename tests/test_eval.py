@@ -7,26 +7,17 @@ import torch
 
 import hive
 from eval.protocol import EVAL_SEED_BASE, Episodes, eval_level_seed, summarize
-from ppo.train import TRAIN_SEED_LIMIT, TrainArgs, train
-from ppo.config import PPOConfig
-from nets.config import ModelConfig
+from ppo.train import TRAIN_SEED_LIMIT
 from sim.config import SimConfig
 
 FAST = ["--no-compile", "--episodes", "6", "--json"]
 
 
 @pytest.fixture(scope="module")
-def ckpts(tmp_path_factory):
-    """Tiny trained HIVE and MLP checkpoints (one iteration each), on a quick world."""
-    root = tmp_path_factory.mktemp("runs")
+def ckpts(tiny_checkpoint):
+    """Tiny trained checkpoints of the three kinds (one iteration each, 3 ants), on a quick world."""
     sim = SimConfig(num_cubes=1, max_barriers=1, max_steps=40)
-    out = {}
-    for model in ("hive", "mlp"):
-        train(TrainArgs(net=ModelConfig(model=model, width=16, heads=2, mlp_width_per_ant=8), ants="3", worlds=4,
-                        iterations=1, run=model, logdir=str(root), compile=False,
-                        ppo=PPOConfig(steps_per_env=2, epochs=1, minibatches=1), sim=sim))
-        out[model] = str(root / model / "latest.pt")
-    return out
+    return {model: tiny_checkpoint(model, 3, sim) for model in ("hive", "hive-lstm", "mlp")}
 
 
 def test_summary_of_hand_made_episodes():
@@ -88,14 +79,15 @@ def test_missing_and_truncated_checkpoints(ckpts, capsys, tmp_path):
     assert "truncated or not a torch file" in capsys.readouterr().err
 
 
-def test_a_team_size_list_masks_spare_slots_and_matches_each_size_alone(ckpts, capsys, tmp_path):
+@pytest.mark.parametrize("model", ["hive", "hive-lstm"])
+def test_a_team_size_list_masks_spare_slots_and_matches_each_size_alone(ckpts, capsys, tmp_path, model):
     """--ants 2,4 runs one world of 4 slots (one compiled step); its 2-ant worlds start and end
-    as the worlds of a 2-slot evaluation."""
+    as the worlds of a 2-slot evaluation (the recurrent hive mind included)."""
     alone = tmp_path / "alone.jsonl"
-    hive.main(["eval", "--ckpt", ckpts["hive"], "--ants", "2", *FAST, "--out", str(alone)])
+    hive.main(["eval", "--ckpt", ckpts[model], "--ants", "2", *FAST, "--out", str(alone)])
     single = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     listed = tmp_path / "listed.jsonl"
-    hive.main(["eval", "--ckpt", ckpts["hive"], "--ants", "2,4", *FAST, "--out", str(listed)])
+    hive.main(["eval", "--ckpt", ckpts[model], "--ants", "2,4", *FAST, "--out", str(listed)])
     both = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["by_ants"]
     assert [r["ants"] for r in both] == [2, 4] and both[0] == single
     rows = lambda p: [json.loads(line) for line in p.read_text().splitlines()]  # noqa: E731

@@ -11,14 +11,14 @@ from sim.config import ConfigError, SimConfig
 from sim.env import HiveEnv
 
 
-def make_runner(model="hive", B=6, T=12, **sim):
+def make_runner(model="hive", B=6, T=12, compile_networks=False, **sim):
     cfg = SimConfig(num_cubes=1, max_barriers=0, **sim)
     torch.manual_seed(0)
     env = HiveEnv(cfg, B)
     info = {"run": "test", "model": ModelConfig(model=model).to_dict(),
             "ppo": PPOConfig(steps_per_env=T, epochs=1, minibatches=2).to_dict(), "sim": {}, "num_ants": cfg.num_ants,
             "ants": str(cfg.num_ants), "worlds": B, "seed": 0}
-    return env, HiveRunner(env, info, None, "cpu")
+    return env, HiveRunner(env, info, None, "cpu", compile_networks=compile_networks)
 
 
 def collect(env, alg, T):
@@ -68,6 +68,20 @@ def test_runner_dict_is_fresh_each_time():
     a["algorithm"].pop("gamma")
     b = runner_dict(ModelConfig(), PPOConfig(), "x")
     assert b["actor"]["width"] == 128 and b["algorithm"]["gamma"] == 0.99
+
+
+def test_compiled_networks_save_the_plain_models(tmp_path):
+    """--compile-networks wraps the actor and critic, but checkpoints keep the plain modules' keys,
+    so a run can switch it on or off on --resume."""
+    _, plain = make_runner()
+    _, compiled = make_runner(compile_networks=True)
+    assert runner_dict(ModelConfig(), PPOConfig(), "x")["torch_compile_mode"] is None
+    assert isinstance(compiled.alg.actor, torch._dynamo.eval_frame.OptimizedModule)
+    assert compiled.alg.get_policy() is compiled.alg._raw_actor
+    compiled.save(str(tmp_path / "c.pt"))
+    saved = load_checkpoint(tmp_path / "c.pt")
+    assert list(saved["actor_state_dict"]) == list(plain.alg.actor.state_dict())
+    plain.alg.load(saved, None, strict=True)
 
 
 def test_parse_ants():

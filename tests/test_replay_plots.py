@@ -13,8 +13,6 @@ from eval.replay import read_entities, read_scalars, record_replay
 from eval.table import PAPER, build_table, to_markdown, write_table
 from nets.config import ModelConfig
 from ppo.checkpoint import CheckpointError, build_models
-from ppo.config import PPOConfig
-from ppo.train import TrainArgs, train
 from sim.config import SimConfig
 from sim.scene import make_scene
 from sim.world import Sim
@@ -25,16 +23,9 @@ BODIES = {"/world/arena", "/world/goal", "/world/barriers", "/world/cubes", "/wo
 
 
 @pytest.fixture(scope="module")
-def ckpts(tmp_path_factory):
-    """Tiny checkpoints of the three model kinds (one iteration each)."""
-    root = tmp_path_factory.mktemp("runs")
-    out = {}
-    for model in ("hive", "hive-lstm", "mlp"):
-        train(TrainArgs(net=ModelConfig(model=model, width=16, heads=2, mlp_width_per_ant=8), ants="5", worlds=4,
-                        iterations=1, run=model, logdir=str(root), compile=False,
-                        ppo=PPOConfig(steps_per_env=2, epochs=1, minibatches=1), sim=QUICK))
-        out[model] = str(root / model / "latest.pt")
-    return out
+def ckpts(tiny_checkpoint):
+    """Tiny checkpoints of the three model kinds (one iteration each, 5 ants)."""
+    return {model: tiny_checkpoint(model, 5, QUICK) for model in ("hive", "hive-lstm", "mlp")}
 
 
 def test_scripted_team_carries_the_macguffin_to_the_goal():
@@ -116,12 +107,41 @@ def test_table_rows_markdown_and_json(ckpts, tmp_path):
         build_table([ckpts["hive"], ckpts["hive"]], 4, 5, evaluate)
 
 
+def test_table_reuses_rows_of_an_unchanged_checkpoint_only(ckpts):
+    calls = []
+
+    def evaluate(ckpt, ants):
+        calls.append((ckpt, ants))
+        return {"success_rate": 0.5, "completed": 2, "episodes": 4, "avg_time_left": 0.25}
+
+    first = build_table([ckpts["hive"], ckpts["mlp"]], 4, 5, evaluate)
+    assert len(calls) == 3 and not any(r["reused"] for r in first["rows"])
+    calls.clear()
+    again = build_table([ckpts["hive"], ckpts["mlp"], ckpts["hive-lstm"]], 4, 5, evaluate, previous=first)
+    assert calls == [(ckpts["hive-lstm"], 5), (ckpts["hive-lstm"], 8)]  # only the new model is evaluated
+    assert [r["key"] for r in again["rows"] if r["reused"]] == ["mlp-5", "hive-5", "hive-8"]
+    assert again["rows"][1]["ours"] == first["rows"][1]["ours"]
+    calls.clear()
+    build_table([ckpts["hive"]], 4, 6, evaluate, previous=first)  # another seed: evaluated again
+    assert calls == [(ckpts["hive"], 5), (ckpts["hive"], 8)]
+    calls.clear()
+    changed = json.loads(json.dumps(first))
+    changed["rows"][1]["checkpoint_sha256"] = "0" * 64  # as if hive.pt had been retrained
+    build_table([ckpts["hive"]], 4, 5, evaluate, previous=changed)
+    assert calls == [(ckpts["hive"], 5)]
+
+
 def test_table_cli_evaluates_with_the_protocol(ckpts, tmp_path, capsys):
     out = tmp_path / "table2"
     assert hive.main(["table", "--runs", ckpts["hive"], ckpts["hive-lstm"], ckpts["mlp"], "--episodes", "3",
                       "--no-compile", "--out", str(out)]) == 0
     table = json.loads(out.with_suffix(".json").read_text())
     assert all(r["ours"]["episodes"] == 3 for r in table["rows"])
+    capsys.readouterr()
+    assert hive.main(["table", "--runs", ckpts["hive"], ckpts["mlp"], "--episodes", "3", "--no-compile",
+                      "--out", str(out)]) == 0
+    assert "kept from" in capsys.readouterr().out and "hive-lstm-5" not in \
+        [r["key"] for r in json.loads(out.with_suffix(".json").read_text())["rows"] if r["ours"]]
     r = hive.main(["eval", "--ckpt", ckpts["hive"], "--ants", "8", "--episodes", "3", "--no-compile", "--json"])
     assert r == 0 and json.loads(capsys.readouterr().out.strip().splitlines()[-1])["success_rate"] == \
         table["rows"][2]["ours"]["success_rate"]

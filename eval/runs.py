@@ -1,0 +1,66 @@
+"""One row per training run, read from its folder (metrics.jsonl, config.json, command.txt):
+its budget, wall time, when the curriculum reached the paper's levels and the training
+success at the end. The README's table of runs is this module's markdown."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from eval.plots import read_metrics
+
+
+def summarize_run(run: str | Path, last: int = 100) -> dict:
+    """Summary of one run folder; training success is over its ``last`` iterations, weighted by
+    the episodes that ended in each."""
+    if last < 1:
+        raise ValueError(f"last ({last}) must be >= 1.")
+    run = Path(run)
+    rows = read_metrics(run)
+    if not rows:
+        raise ValueError(f"{run / 'metrics.jsonl'} has no rows yet: the run has not finished an iteration.")
+    cfg_path, cmd_path = run / "config.json", run / "command.txt"
+    cfg = json.loads(cfg_path.read_text()) if cfg_path.is_file() else {}
+    model = cfg.get("model", {})
+    tail = rows[-last:]
+    episodes = sum(r["episodes"] for r in tail)
+    successes = sum(round(r["success_rate"] * r["episodes"]) for r in tail if r["episodes"])
+    stds = [r["policy_std"] for r in tail if r.get("policy_std") is not None]
+    # the first iteration played on the paper's levels; an early run logged the stage as goal_distance_scale
+    stage = lambda r: r.get("curriculum_stage", r.get("goal_distance_scale", 1.0))  # noqa: E731
+    full = next((r for r in rows if stage(r) >= 1.0), None)
+    end = rows[-1]
+    return {
+        "run": run.name,
+        "model": model.get("model"),
+        "pooling": model.get("pooling"),
+        "iterations": end["iteration"] + 1,
+        "planned_iterations": cfg.get("iterations"),
+        "env_steps": end["env_steps"],
+        "wall_s": end["wall_s"],
+        "env_steps_per_s": end["env_steps"] / end["wall_s"] if end["wall_s"] else None,
+        "full_levels_at_env_steps": None if full is None else full["env_steps"],
+        "last_iterations": len(tail),
+        "last_episodes": episodes,
+        "last_success_rate": successes / episodes if episodes else None,
+        "last_policy_std": sum(stds) / len(stds) if stds else None,
+        "command": cmd_path.read_text().splitlines()[0] if cmd_path.is_file() else None,
+    }
+
+
+def runs_markdown(summaries: list[dict]) -> str:
+    """The runs as a markdown table."""
+    def num(x, fmt):
+        return "-" if x is None else format(x, fmt)
+
+    lines = ["| run | model | iterations | env-steps | wall time | env-steps/s | paper's levels from | "
+             "training success (last its) | policy std |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for s in summaries:
+        model = s["model"] if s["pooling"] in (None, "attention") else f"{s['model']}, {s['pooling']} pooling"
+        its = f"{s['iterations']:,}" + (f" / {s['planned_iterations']:,}" if s["planned_iterations"] else "")
+        full = "never" if s["full_levels_at_env_steps"] is None else f"{s['full_levels_at_env_steps'] / 1e6:.1f}M"
+        lines.append(f"| {s['run']} | {model} | {its} | {s['env_steps'] / 1e6:.2f}M | {s['wall_s'] / 60:.0f} min | "
+                     f"{num(s['env_steps_per_s'], ',.0f')} | {full} | {num(s['last_success_rate'], '.2f')} "
+                     f"({s['last_iterations']}) | {num(s['last_policy_std'], '.1f')} |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,45 @@
+"""The table of training runs, from hand-made run folders."""
+
+import json
+
+import pytest
+
+import hive
+from eval.runs import runs_markdown, summarize_run
+
+
+def make_run(root, name, rows, iterations=10, pooling="attention"):
+    run = root / name
+    run.mkdir()
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (run / "config.json").write_text(json.dumps({"model": {"model": "hive", "pooling": pooling},
+                                                 "iterations": iterations}))
+    (run / "command.txt").write_text("python hive.py train --run x\npython hive.py train --run x --resume\n")
+    return run
+
+
+def row(it, stage, episodes, success, std):
+    return {"iteration": it, "env_steps": 1000 * (it + 1), "wall_s": 2.0 * (it + 1), "episodes": episodes,
+            "success_rate": success if episodes else None, "curriculum_stage": stage, "policy_std": std}
+
+
+def test_summary_by_hand(tmp_path):
+    run = make_run(tmp_path, "r", [row(0, 0.5, 4, 0.0, 1.0), row(1, 1.0, 0, None, 2.0), row(2, 1.0, 6, 0.5, 3.0),
+                                   row(3, 1.0, 2, 1.0, 5.0)])
+    s = summarize_run(run, last=3)
+    assert s["iterations"] == 4 and s["planned_iterations"] == 10 and s["env_steps"] == 4000 and s["wall_s"] == 8.0
+    assert s["env_steps_per_s"] == 500.0 and s["full_levels_at_env_steps"] == 2000
+    assert s["last_episodes"] == 8 and s["last_success_rate"] == pytest.approx(5 / 8)  # (3 + 2) of 8, by episodes
+    assert s["last_policy_std"] == pytest.approx(10 / 3) and s["command"] == "python hive.py train --run x"
+    md = runs_markdown([s])
+    assert "| r | hive | 4 / 10 | 0.00M | 0 min | 500 | 0.0M | 0.62 (3) | 3.3 |" in md
+
+
+def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
+    make_run(tmp_path, "stuck", [row(0, 0.3, 3, 0.0, 1.0)], pooling="mean")
+    assert hive.main(["runs", "--inputs", str(tmp_path / "stuck"), "--out", str(tmp_path / "runs.md")]) == 0
+    assert "| stuck | hive, mean pooling | 1 / 10 |" in capsys.readouterr().out
+    assert json.loads((tmp_path / "runs.json").read_text())[0]["full_levels_at_env_steps"] is None
+    assert "never" in (tmp_path / "runs.md").read_text()
+    assert hive.main(["runs", "--inputs", str(tmp_path / "nope")]) == 2
+    assert "cannot be read as training runs" in capsys.readouterr().err
