@@ -34,6 +34,7 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "run": run.name,
         "model": model.get("model"),
         "pooling": model.get("pooling"),
+        "max_std": model.get("max_std"),
         "iterations": end["iteration"] + 1,
         "planned_iterations": cfg.get("iterations"),
         "env_steps": end["env_steps"],
@@ -58,6 +59,8 @@ def runs_markdown(summaries: list[dict]) -> str:
              "|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
         model = s["model"] if s["pooling"] in (None, "attention") else f"{s['model']}, {s['pooling']} pooling"
+        if s["max_std"] is not None:
+            model += f", std <= {s['max_std']:g}"
         its = f"{s['iterations']:,}" + (f" / {s['planned_iterations']:,}" if s["planned_iterations"] else "")
         full = "never" if s["full_levels_at_env_steps"] is None else f"{s['full_levels_at_env_steps'] / 1e6:.1f}M"
         lines.append(f"| {s['run']} | {model} | {its} | {s['env_steps'] / 1e6:.2f}M | {s['wall_s'] / 60:.0f} min | "

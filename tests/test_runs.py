@@ -8,11 +8,11 @@ import hive
 from eval.runs import runs_markdown, summarize_run
 
 
-def make_run(root, name, rows, iterations=10, pooling="attention"):
+def make_run(root, name, rows, iterations=10, pooling="attention", max_std=None):
     run = root / name
     run.mkdir()
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-    (run / "config.json").write_text(json.dumps({"model": {"model": "hive", "pooling": pooling},
+    (run / "config.json").write_text(json.dumps({"model": {"model": "hive", "pooling": pooling, "max_std": max_std},
                                                  "iterations": iterations}))
     (run / "command.txt").write_text("python hive.py train --run x\npython hive.py train --run x --resume\n")
     return run
@@ -36,9 +36,9 @@ def test_summary_by_hand(tmp_path):
 
 
 def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
-    make_run(tmp_path, "stuck", [row(0, 0.3, 3, 0.0, 1.0)], pooling="mean")
+    make_run(tmp_path, "stuck", [row(0, 0.3, 3, 0.0, 1.0)], pooling="mean", max_std=1.0)
     assert hive.main(["runs", "--inputs", str(tmp_path / "stuck"), "--out", str(tmp_path / "runs.md")]) == 0
-    assert "| stuck | hive, mean pooling | 1 / 10 |" in capsys.readouterr().out
+    assert "| stuck | hive, mean pooling, std <= 1 | 1 / 10 |" in capsys.readouterr().out
     assert json.loads((tmp_path / "runs.json").read_text())[0]["full_levels_at_env_steps"] is None
     assert "never" in (tmp_path / "runs.md").read_text()
     assert hive.main(["runs", "--inputs", str(tmp_path / "nope")]) == 2
