@@ -81,7 +81,8 @@ ablate-pooling: $(STAMP)
 	$(call train_run,pool-none,--model hive --pooling none)
 
 # Copy a run's checkpoint and metrics into results/runs/RUN/ (to commit, so a fresh clone
-# continues it); `publish` also ships it as results/checkpoints/RUN.pt (what `make table` reads).
+# continues it); `publish` also ships it as results/checkpoints/RUN.pt (what `make table` reads),
+# the latest checkpoint or, with IT=N, the run's periodic logs/RUN/model_N.pt.
 save-run:
 	@[ -f logs/$(RUN)/latest.pt ] || { echo "save-run: no run logs/$(RUN) (give RUN=<name>)"; exit 2; }
 	mkdir -p results/runs/$(RUN)
@@ -89,7 +90,7 @@ save-run:
 
 publish: save-run
 	mkdir -p results/checkpoints
-	cp logs/$(RUN)/latest.pt results/checkpoints/$(RUN).pt
+	cp logs/$(RUN)/$(if $(IT),model_$(IT).pt,latest.pt) results/checkpoints/$(RUN).pt
 
 CKPTS = $(wildcard results/checkpoints/hive.pt results/checkpoints/hive-lstm.pt results/checkpoints/mlp.pt)
 EPISODES ?= 1000
