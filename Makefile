@@ -73,12 +73,13 @@ train-mlp: $(STAMP)
 train-hive-maxstd: $(STAMP)
 	$(call train_run,hive-maxstd,--model hive --max-std 1.0)
 
-# The pooling ablation: the non-recurrent model with mean, max and no pooling (attention is
-# train-hive), same budget.
+# The pooling ablation: the non-recurrent model with mean, no and max pooling (attention is
+# train-hive), at train-hive's budget: 1,453 iterations (23.8M env-steps), where that run stopped.
+ablate-pooling: ITERS = 1453
 ablate-pooling: $(STAMP)
 	$(call train_run,pool-mean,--model hive --pooling mean)
-	$(call train_run,pool-max,--model hive --pooling max)
 	$(call train_run,pool-none,--model hive --pooling none)
+	$(call train_run,pool-max,--model hive --pooling max)
 
 # Copy a run's checkpoint and metrics into results/runs/RUN/ (to commit, so a fresh clone
 # continues it); `publish` also ships it as results/checkpoints/RUN.pt (what `make table` reads),
@@ -95,10 +96,18 @@ publish: save-run
 CKPTS = $(wildcard results/checkpoints/hive.pt results/checkpoints/hive-lstm.pt results/checkpoints/mlp.pt)
 EPISODES ?= 1000
 
-# Table 2 with the paper's protocol (1000 held-out episodes per row) for the shipped checkpoints;
-# rows of results/table2.json whose checkpoint is unchanged (SHA-256) are kept, not rerun.
+# The pooling ablation's checkpoints: attention is the shipped non-recurrent model, the others
+# the committed runs of `make ablate-pooling`.
+ABLATION_CKPTS = $(wildcard results/checkpoints/hive.pt results/runs/pool-mean/latest.pt \
+	results/runs/pool-max/latest.pt results/runs/pool-none/latest.pt)
+
+# Table 2 with the paper's protocol (1000 held-out episodes per row) for the shipped checkpoints,
+# then the pooling ablation the same way (5 and 8 ants); rows of results/table2.json or
+# results/ablation.json whose checkpoint is unchanged (SHA-256) are kept, not rerun.
 table: $(STAMP)
 	$(PY) hive.py table --runs $(CKPTS) --episodes $(EPISODES) --out results/table2
+	$(if $(ABLATION_CKPTS),$(PY) hive.py table --kind pooling --runs $(ABLATION_CKPTS) --episodes $(EPISODES) \
+		--out results/ablation)
 
 # Success against team size (1 to 16 ants) for the shipped HIVE models; TEAM_EPISODES per size
 # (TEAM_MODELS=hive-lstm redoes one model only).
@@ -118,6 +127,8 @@ plots: $(STAMP)
 		--inputs $(wildcard results/eval/team_size_*.json) --out results/plots/team_size.png)
 	$(if $(wildcard results/table2.json),$(PY) hive.py plot --kind table --inputs results/table2.json \
 		--out results/plots/table2.png)
+	$(if $(wildcard results/ablation.json),$(PY) hive.py plot --kind table --inputs results/ablation.json \
+		--out results/plots/ablation.png)
 
 render: $(STAMP)
 	$(PY) hive.py render --seed 0 --out results/world.png --rays

@@ -10,6 +10,7 @@ Examples:
     python hive.py bench --train --worlds 1024 --ants 5 --model hive --json
     python hive.py eval --ckpt logs/hive/latest.pt --ants 5,8 --episodes 1000 --json
     python hive.py table --runs results/checkpoints/hive.pt results/checkpoints/mlp.pt --episodes 1000
+    python hive.py table --kind pooling --runs results/checkpoints/hive.pt results/runs/pool-mean/latest.pt
     python hive.py plot --kind curves --inputs logs/hive logs/mlp --smooth 10
     python hive.py runs --inputs results/runs/hive results/runs/hive-lstm --last 100
     python hive.py replay --ckpt results/checkpoints/hive.pt --ants 8 --out episode.rrd --strip strip.png
@@ -174,16 +175,20 @@ class Replay:
 @dataclass
 class Table:
     """The paper's Table 2 from a set of checkpoints (one per model kind): MLP at 5 ants,
-    non-recurrent and recurrent HIVE at 5 and 8, beside the paper's numbers."""
+    non-recurrent and recurrent HIVE at 5 and 8, beside the paper's numbers; or, with --kind
+    pooling, the pooling ablation: non-recurrent checkpoints (one per pooling) at 5 and 8 ants."""
 
     runs: list[str]
-    """Checkpoints, one per model kind (hive, hive-lstm, mlp); rows of a missing kind say so."""
+    """Checkpoints: one per model kind (hive, hive-lstm, mlp), or with --kind pooling one
+    non-recurrent HIVE checkpoint per pooling; rows of a missing one say so."""
+    kind: Literal["paper", "pooling"] = "paper"
+    """paper: Table 2; pooling: the pooling ablation."""
     episodes: int = 1000
     """Episodes per row (the paper's protocol: 1000)."""
     seed: int = 5
     """Evaluation seed."""
-    out: str = "results/table2"
-    """Writes OUT.md and OUT.json."""
+    out: str | None = None
+    """Writes OUT.md and OUT.json (default results/table2, or results/ablation for --kind pooling)."""
     reuse: bool = True
     """Keep the rows of an existing OUT.json whose checkpoint (by SHA-256), episodes and seed
     are unchanged instead of evaluating them again (--no-reuse evaluates every row)."""
@@ -196,7 +201,7 @@ class Table:
 @dataclass
 class Plot:
     """Figures (PNG): training curves from runs' metrics, success against team size from
-    `hive.py eval --json` files, or Table 2 as bars from `hive.py table`'s JSON."""
+    `hive.py eval --json` files, or Table 2 or the pooling ablation as bars from `hive.py table`'s JSON."""
 
     kind: Literal["curves", "team-size", "table"]
     """Which figure."""
@@ -317,7 +322,7 @@ def run_replay(args: Replay) -> None:
 
 def run_table(args: Table) -> dict:
     from eval.protocol import evaluate_checkpoint
-    from eval.table import build_table, to_markdown, write_table
+    from eval.table import build_ablation, build_table, to_markdown, write_table
 
     if args.episodes < 1 or args.seed < 0:
         raise ConfigError(f"--episodes ({args.episodes}) must be >= 1 and --seed ({args.seed}) >= 0.")
@@ -325,17 +330,19 @@ def run_table(args: Table) -> dict:
     def evaluate(ckpt: str, ants: int) -> dict:
         return evaluate_checkpoint(ckpt, ants, args.episodes, args.seed, args.device, args.compile)[0]
 
-    previous, old = None, Path(args.out).with_suffix(".json")
+    out = args.out or ("results/ablation" if args.kind == "pooling" else "results/table2")
+    previous, old = None, Path(out).with_suffix(".json")
     if args.reuse and old.is_file():
         try:
             previous = json.loads(old.read_text())
         except json.JSONDecodeError:
             print(f"{old} is not valid JSON; evaluating every row again.", file=sys.stderr)
-    table = build_table(args.runs, args.episodes, args.seed, evaluate, previous)
+    build = build_ablation if args.kind == "pooling" else build_table
+    table = build(args.runs, args.episodes, args.seed, evaluate, previous)
     kept = [r["key"] for r in table["rows"] if r["reused"]]
     if kept:
         print(f"kept from {old} (same checkpoint, episodes and seed): {', '.join(kept)}")
-    md, js = write_table(table, args.out)
+    md, js = write_table(table, out)
     print(to_markdown(table), end="")
     print(f"wrote {md} and {js}")
     return table

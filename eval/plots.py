@@ -95,7 +95,10 @@ def plot_team_size(results: dict[str, list[dict]], out: str | Path, trained_ants
 
 
 def plot_table(table: dict, out: str | Path) -> Path:
-    """Table 2 (eval.table JSON) as paired bars: ours beside the paper's."""
+    """Table 2 (eval.table JSON) as paired bars, ours beside the paper's; the pooling ablation's
+    table as bars per pooling, one per team size, with standard-error whiskers."""
+    if table.get("kind", "paper") == "pooling":
+        return _plot_ablation(table, out)
     rows = table["rows"]
     x = np.arange(len(rows))
     ours = [r["ours"]["success_rate"] if r["ours"] else np.nan for r in rows]
@@ -104,6 +107,30 @@ def plot_table(table: dict, out: str | Path) -> Path:
     ax.bar(x - 0.2, ours, 0.4, label="ours (this CPU)")
     ax.bar(x + 0.2, paper, 0.4, label="paper (GPU, 1.6e9 steps)", color="#bbbbbb")
     ax.set_xticks(x, [r["label"].replace(" (", "\n(") for r in rows], fontsize=7)
+    ax.set_ylabel("success rate")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, out)
+
+
+def _plot_ablation(table: dict, out: str | Path) -> Path:
+    from eval.table import standard_error
+
+    poolings = list(dict.fromkeys(r["pooling"] for r in table["rows"]))
+    labels = {r["pooling"]: r["label"] for r in table["rows"]}
+    sizes = sorted({r["ants"] for r in table["rows"]})
+    by = {(r["pooling"], r["ants"]): r["ours"] for r in table["rows"]}
+    x, w = np.arange(len(poolings)), 0.8 / max(len(sizes), 1)
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=120)
+    for i, a in enumerate(sizes):
+        o = [by.get((p, a)) for p in poolings]
+        rate = [r["success_rate"] if r else np.nan for r in o]
+        err = [standard_error(r["success_rate"], r["episodes"]) if r else 0.0 for r in o]
+        ax.bar(x + (i - (len(sizes) - 1) / 2) * w, rate, w, yerr=err, capsize=3,
+               label=f"{a} ants" + (" (zero-shot)" if a != 5 else ""))
+    ax.set_xticks(x, [labels[p].replace(" (", "\n(") for p in poolings], fontsize=8)
     ax.set_ylabel("success rate")
     ax.set_ylim(0, 1)
     ax.legend(fontsize=8)

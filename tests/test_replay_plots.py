@@ -10,7 +10,7 @@ import hive
 from eval import plots
 from eval.policies import actor_policy, scripted_policy
 from eval.replay import read_entities, read_scalars, record_replay
-from eval.table import PAPER, build_table, to_markdown, write_table
+from eval.table import PAPER, build_ablation, build_table, standard_error, to_markdown, write_table
 from nets.config import ModelConfig
 from ppo.checkpoint import CheckpointError, build_models
 from sim.config import SimConfig
@@ -145,6 +145,59 @@ def test_table_cli_evaluates_with_the_protocol(ckpts, tmp_path, capsys):
     r = hive.main(["eval", "--ckpt", ckpts["hive"], "--ants", "8", "--episodes", "3", "--no-compile", "--json"])
     assert r == 0 and json.loads(capsys.readouterr().out.strip().splitlines()[-1])["success_rate"] == \
         table["rows"][2]["ours"]["success_rate"]
+
+
+def test_ablation_rows_markdown_errors_and_reuse(ckpts, tiny_checkpoint, tmp_path):
+    mean = tiny_checkpoint("hive", 5, QUICK, pooling="mean")
+    calls = []
+
+    def evaluate(ckpt, ants):
+        calls.append((ckpt, ants))
+        return {"success_rate": 0.25 if ants == 5 else 0.5, "completed": 1 if ants == 5 else 2, "episodes": 4,
+                "avg_time_left": 0.125}
+
+    table = build_ablation([mean, ckpts["hive"]], 4, 5, evaluate)
+    assert calls == [(ckpts["hive"], 5), (ckpts["hive"], 8), (mean, 5), (mean, 8)]  # in the table's order
+    by_key = {r["key"]: r for r in table["rows"]}
+    assert list(by_key) == [f"{p}-{a}" for p in ("attention", "mean", "max", "none") for a in (5, 8)]
+    assert by_key["mean-8"]["ours"]["completed"] == 2 and by_key["max-5"]["ours"] is None
+    assert by_key["attention-5"]["env_steps"] == 4 * 2  # 4 worlds x 2 steps x 1 iteration
+    md = to_markdown(table)
+    # standard errors by hand: sqrt(0.25 * 0.75 / 4) = 0.2165, sqrt(0.5 * 0.5 / 4) = 0.25
+    assert "| mean (CommNet) | 0.00M | 0.25 ± 0.22 | 1 / 4 | 0.1250 | 0.50 ± 0.25 | 2 / 4 | 0.1250 |" in md
+    assert "| max | not trained | | | | | | |" in md
+    assert standard_error(0.6, 1000) == pytest.approx(0.01549, abs=1e-5)
+    md_path, js_path = write_table(table, tmp_path / "abl")
+    assert json.loads(js_path.read_text()) == table and "Pooling ablation" in md_path.read_text()
+    with pytest.raises(CheckpointError, match="compares non-recurrent HIVE checkpoints.*mlp checkpoint"):
+        build_ablation([ckpts["mlp"]], 4, 5, evaluate)
+    with pytest.raises(CheckpointError, match="two attention-pooling checkpoints"):
+        build_ablation([ckpts["hive"], ckpts["hive"]], 4, 5, evaluate)
+    calls.clear()
+    again = build_ablation([ckpts["hive"], mean], 4, 5, evaluate, previous=table)
+    assert calls == [] and all(r["reused"] for r in again["rows"] if r["ours"])
+    paper = build_table([ckpts["hive"]], 4, 5, evaluate)
+    calls.clear()
+    build_ablation([ckpts["hive"]], 4, 5, evaluate, previous=paper)  # a Table 2 is never a source of rows
+    assert calls == [(ckpts["hive"], 5), (ckpts["hive"], 8)]
+    assert hive.main(["plot", "--kind", "table", "--inputs", str(js_path), "--out", str(tmp_path / "a.png")]) == 0
+    assert (tmp_path / "a.png").stat().st_size > 10_000
+
+
+def test_ablation_cli_writes_its_own_table_by_default(ckpts, tiny_checkpoint, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    none = tiny_checkpoint("hive", 5, QUICK, pooling="none")
+    assert hive.main(["table", "--kind", "pooling", "--runs", ckpts["hive"], none, "--episodes", "2",
+                      "--no-compile"]) == 0
+    table = json.loads((tmp_path / "results" / "ablation.json").read_text())
+    assert not (tmp_path / "results" / "table2.json").exists()  # Table 2 is not overwritten
+    assert [r["key"] for r in table["rows"] if r["ours"]] == ["attention-5", "attention-8", "none-5", "none-8"]
+    capsys.readouterr()
+    assert hive.main(["eval", "--ckpt", none, "--ants", "8", "--episodes", "2", "--no-compile", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["success_rate"] == \
+        table["rows"][-1]["ours"]["success_rate"]
+    assert hive.main(["table", "--kind", "pooling", "--runs", ckpts["mlp"], "--episodes", "2"]) == 2
+    assert "mlp checkpoint" in capsys.readouterr().err
 
 
 def test_smoothing_by_hand():
