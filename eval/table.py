@@ -179,7 +179,7 @@ def write_table(table: dict, out: str | Path) -> tuple[Path, Path]:
     if table.get("kind", "paper") == "pooling":
         head = (f"Pooling ablation: the non-recurrent model with each pooling, {table['episodes']} held-out "
                 f"episodes of up to 1000 steps per cell (evaluation seed {table['seed']}), greedy actions, "
-                f"trained with 5 ants (8 is zero-shot); ± is the binomial standard error.\n\n")
+                f"zero-shot at a team size a model was not trained with; ± is the binomial standard error.\n\n")
     else:
         head = (f"Table 2: {table['episodes']} held-out episodes of up to 1000 steps per row (evaluation seed "
                 f"{table['seed']}), greedy actions; the paper's numbers are over 1000 episodes.\n\n")
