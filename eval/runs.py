@@ -58,7 +58,8 @@ def runs_markdown(summaries: list[dict]) -> str:
              "training success (last its) | policy std |",
              "|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
-        model = s["model"] if s["pooling"] in (None, "attention") else f"{s['model']}, {s['pooling']} pooling"
+        pooling = "no pooling" if s["pooling"] == "none" else f"{s['pooling']} pooling"
+        model = s["model"] if s["pooling"] in (None, "attention") else f"{s['model']}, {pooling}"
         if s["max_std"] is not None:
             model += f", std <= {s['max_std']:g}"
         its = f"{s['iterations']:,}" + (f" / {s['planned_iterations']:,}" if s["planned_iterations"] else "")

@@ -40,6 +40,8 @@ def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
     assert hive.main(["runs", "--inputs", str(tmp_path / "stuck"), "--out", str(tmp_path / "runs.md")]) == 0
     assert "| stuck | hive, mean pooling, std <= 1 | 1 / 10 |" in capsys.readouterr().out
     assert json.loads((tmp_path / "runs.json").read_text())[0]["full_levels_at_env_steps"] is None
+    make_run(tmp_path, "alone", [row(0, 0.3, 3, 0.0, 1.0)], pooling="none")
+    assert "| alone | hive, no pooling | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "alone")])
     assert "never" in (tmp_path / "runs.md").read_text()
     assert hive.main(["runs", "--inputs", str(tmp_path / "nope")]) == 2
     assert "cannot be read as training runs" in capsys.readouterr().err
