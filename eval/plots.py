@@ -129,7 +129,7 @@ def _plot_ablation(table: dict, out: str | Path) -> Path:
         rate = [r["success_rate"] if r else np.nan for r in o]
         err = [standard_error(r["success_rate"], r["episodes"]) if r else 0.0 for r in o]
         ax.bar(x + (i - (len(sizes) - 1) / 2) * w, rate, w, yerr=err, capsize=3,
-               label=f"{a} ants" + (" (zero-shot)" if a != 5 else ""))
+               label=f"{a} ants")
     ax.set_xticks(x, [labels[p].replace(" (", "\n(") for p in poolings], fontsize=8)
     ax.set_ylabel("success rate")
     ax.set_ylim(0, 1)
