@@ -69,7 +69,8 @@ train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
 
 # A second round, started: the non-recurrent model with the action std capped at 1 (README,
-# "Why it falls short"); the same flags otherwise.
+# "Why it falls short"); the same flags otherwise, at train-hive's budget (1,453 iterations).
+train-hive-maxstd: ITERS = 1453
 train-hive-maxstd: $(STAMP)
 	$(call train_run,hive-maxstd,--model hive --max-std 1.0)
 
