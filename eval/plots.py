@@ -106,7 +106,12 @@ def plot_table(table: dict, out: str | Path) -> Path:
     fig, ax = plt.subplots(figsize=(7, 3.5), dpi=120)
     ax.bar(x - 0.2, ours, 0.4, label="ours (this CPU)")
     ax.bar(x + 0.2, paper, 0.4, label="paper (GPU, 1.6e9 steps)", color="#bbbbbb")
-    ax.set_xticks(x, [r["label"].replace(" (", "\n(") for r in rows], fontsize=7)
+    return _finish_bars(fig, ax, x, [r["label"] for r in rows], 7, out)
+
+
+def _finish_bars(fig, ax, x, labels: list[str], fontsize: int, out: str | Path) -> Path:
+    """The bar charts' shared axes: labels broken before their parenthesis, success rate 0-1."""
+    ax.set_xticks(x, [label.replace(" (", "\n(") for label in labels], fontsize=fontsize)
     ax.set_ylabel("success rate")
     ax.set_ylim(0, 1)
     ax.legend(fontsize=8)
@@ -130,13 +135,7 @@ def _plot_ablation(table: dict, out: str | Path) -> Path:
         err = [standard_error(r["success_rate"], r["episodes"]) if r else 0.0 for r in o]
         ax.bar(x + (i - (len(sizes) - 1) / 2) * w, rate, w, yerr=err, capsize=3,
                label=f"{a} ants")
-    ax.set_xticks(x, [labels[p].replace(" (", "\n(") for p in poolings], fontsize=8)
-    ax.set_ylabel("success rate")
-    ax.set_ylim(0, 1)
-    ax.legend(fontsize=8)
-    ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    return _save(fig, out)
+    return _finish_bars(fig, ax, x, [labels[p] for p in poolings], 8, out)
 
 
 def snapshot_strip(cfg: SimConfig, states: list[State], steps: list[int], out: str | Path,

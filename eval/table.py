@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 from typing import Callable
 
+from nets.pooling import POOLINGS
 from ppo.checkpoint import CheckpointError, configs, load_checkpoint
 
 PAPER = (
@@ -23,13 +24,9 @@ PAPER = (
 )
 PAPER_EPISODES = 1000
 
-# The pooling ablation (issue 5; nets.pooling): the non-recurrent model's poolings, row labels.
-POOLINGS = (
-    ("attention", "attention (HIVE)"),
-    ("mean", "mean (CommNet)"),
-    ("max", "max"),
-    ("none", "none (no communication)"),
-)
+# The pooling ablation (issue 5): row labels of nets.pooling's poolings, and its team sizes.
+POOLING_LABELS = {"attention": "attention (HIVE)", "mean": "mean (CommNet)", "max": "max",
+                  "none": "none (no communication)"}
 ABLATION_ANTS = (5, 8)
 
 
@@ -117,12 +114,12 @@ def build_ablation(paths: list[str], episodes: int, seed: int, evaluate: Callabl
     sha = {pooling: file_sha256(p) for pooling, (p, _) in ckpts.items()}
     old = _reusable(previous, "pooling", episodes, seed)
     rows = []
-    for pooling, label in POOLINGS:
+    for pooling in POOLINGS:
         ckpt, env_steps = ckpts.get(pooling, (None, None))
         for ants in ABLATION_ANTS:
             key = f"{pooling}-{ants}"
             ours, reused = _ours(key, ckpt, sha[pooling], ants, old, evaluate) if ckpt else (None, False)
-            rows.append({"key": key, "label": label, "pooling": pooling, "ants": ants, "checkpoint": ckpt,
+            rows.append({"key": key, "label": POOLING_LABELS[pooling], "pooling": pooling, "ants": ants, "checkpoint": ckpt,
                          "checkpoint_sha256": sha.get(pooling), "env_steps": env_steps, "reused": reused,
                          "ours": ours})
     return {"kind": "pooling", "episodes": episodes, "seed": seed, "rows": rows}
@@ -148,26 +145,21 @@ def to_markdown(table: dict) -> str:
 
 
 def _ablation_markdown(table: dict) -> str:
-    """One line per pooling: its training budget, then success (with its standard error), worlds
-    completed and time left at each team size."""
-    sizes = sorted({r["ants"] for r in table["rows"]})
-    head = "| pooling | env-steps |" + "".join(f" {a} ants: success | worlds | avg. time left |" for a in sizes)
-    lines = [head, "|---|---|" + "---|---|---|" * len(sizes)]
-    by = {(r["pooling"], r["ants"]): r for r in table["rows"]}
-    for pooling, label in POOLINGS:
-        first = by.get((pooling, sizes[0])) if sizes else None
-        if first is None:
+    """One line per pooling (build_ablation's rows come grouped by pooling, team sizes in
+    order): its training budget, then success (with its standard error), worlds completed and
+    time left at each team size."""
+    head = "| pooling | env-steps |" + "".join(f" {a} ants: success | worlds | avg. time left |" for a in ABLATION_ANTS)
+    lines = [head, "|---|---|" + "---|---|---|" * len(ABLATION_ANTS)]
+    rows = table["rows"]
+    for i in range(0, len(rows), len(ABLATION_ANTS)):
+        group = rows[i:i + len(ABLATION_ANTS)]
+        if group[0]["ours"] is None:
+            lines.append(f"| {group[0]['label']} | not trained |" + " | | |" * len(group))
             continue
-        if first["ours"] is None:
-            lines.append(f"| {label} | not trained |" + " | | |" * len(sizes))
-            continue
-        cells = []
-        for a in sizes:
-            o = by[(pooling, a)]["ours"]
-            se = standard_error(o["success_rate"], o["episodes"])
-            cells.append(f" {o['success_rate']:.2f} ± {se:.2f} | {o['completed']} / {o['episodes']} "
-                         f"| {o['avg_time_left']:.4f} |")
-        lines.append(f"| {label} | {first['env_steps'] / 1e6:.2f}M |" + "".join(cells))
+        cells = "".join(f" {o['success_rate']:.2f} ± {standard_error(o['success_rate'], o['episodes']):.2f} "
+                        f"| {o['completed']} / {o['episodes']} | {o['avg_time_left']:.4f} |"
+                        for o in (r["ours"] for r in group))
+        lines.append(f"| {group[0]['label']} | {group[0]['env_steps'] / 1e6:.2f}M |" + cells)
     return "\n".join(lines) + "\n"
 
 
