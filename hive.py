@@ -88,7 +88,7 @@ class Bench:
     """Compile the step with torch.compile (about a minute on 2 CPU cores, cached after)."""
     json: bool = False
     """Print one JSON object instead of text."""
-    block_worlds: int = 1024
+    block_worlds: int = 4096
     """Step the worlds in blocks of at most this many (cache blocking; see sim.world.Sim)."""
     train: bool = False
     """Benchmark whole training iterations instead (rollout inference + PPO update), with the

@@ -108,6 +108,12 @@ class SimConfig:
     """Coulomb friction coefficient against the ground, every dynamic body (original: 0.5)."""
     contact_friction: float = 0.5
     """Coulomb friction coefficient between bodies (original: 0.5)."""
+    contact_pairs: int = 6
+    """Broad phase, ours: polygon pairs per world given to the polygon-polygon contact test
+    each substep, those whose bounding boxes overlap deepest (of the candidates: every pair
+    with a dynamic body, 33 in the default world; more than that means all of them). Exact
+    while no more pairs overlap (with the shipped policy never more than 5, README "Layout
+    and speed"); beyond it the shallowest overlaps wait for a later substep."""
     gravity: float = 9.8
     """Gravity, which with ground_friction sets the ground friction force mu * m * g."""
 
@@ -220,6 +226,8 @@ def _check(cfg: SimConfig) -> None:
     need(cfg.ant_spawn_radius is None or (isinstance(cfg.ant_spawn_radius, (int, float))
                                           and cfg.ant_spawn_radius > 0), "ant_spawn_radius", "it must be None or a number > 0")
     need(isinstance(cfg.substeps, int) and 1 <= cfg.substeps <= 64, "substeps", "it must be an integer in 1..64")
+    need(isinstance(cfg.contact_pairs, int) and 1 <= cfg.contact_pairs <= 256, "contact_pairs",
+         "it must be an integer in 1..256")
     need(isinstance(cfg.lidar_rays, int) and 1 <= cfg.lidar_rays <= 1024, "lidar_rays", "it must be an integer in 1..1024")
     need(isinstance(cfg.max_steps, int) and cfg.max_steps >= 1, "max_steps", "it must be an integer >= 1")
     need(isinstance(cfg.seed, int) and 0 <= cfg.seed < 2**31, "seed", "it must be an integer in [0, 2**31)")

@@ -31,6 +31,63 @@ def ray_directions(cfg: SimConfig, ant_dir: Tensor) -> tuple[Tensor, Tensor]:
     return cr * hc - sr * hs, sr * hc + cr * hs
 
 
+def boxes_only(cfg: SimConfig) -> bool:
+    """Whether every polygon slot is a box (4 vertices, opposite edges parallel): the default."""
+    return cfg.num_vertices == 4 and cfg.cube_sides == 4
+
+
+def _edge_planes(normal: Tensor, offset: Tensor, px: Tensor, py: Tensor, ux: Tensor, uy: Tensor):
+    """Ray parameters entering and leaving one convex polygon slot, edge plane by edge plane
+    (the Cyrus-Beck test).
+
+    Args:
+        normal: the slot's world-frame edge normals (2, V, B); offset: (V, B).
+        px, py: ray origins (A, 1, B); ux, uy: directions (A, R, B).
+
+    Returns:
+        enter, leave: (A, R, B); the ray meets the polygon iff enter <= leave and leave >= 0.
+    """
+    enter = leave = None
+    for v in range(offset.shape[0]):
+        n_x, n_y = normal[0, v], normal[1, v]  # (B,)
+        num = offset[v] - (n_x * px + n_y * py)  # (A, 1, B)
+        den = n_x * ux + n_y * uy  # (A, R, B)
+        den = torch.where(den == 0, 1e-30, den)  # parallel: outside the plane -> t = -huge -> a miss
+        t = num / den
+        e = torch.where(den < 0, t, -math.inf)
+        lv = torch.where(den > 0, t, math.inf)
+        enter = e if enter is None else torch.maximum(enter, e)
+        leave = lv if leave is None else torch.minimum(leave, lv)
+    return enter, leave
+
+
+def _box_slabs(normal: Tensor, offset: Tensor, px: Tensor, py: Tensor, ux: Tensor, uy: Tensor):
+    """`_edge_planes` for a box: edges v and v + 2 bound one slab {-o_{v+2} <= n_v . x <= o_v},
+    which the ray crosses between the parameters of its two faces, in either order. One
+    division per slab instead of one per edge."""
+    enter = leave = None
+    for v in range(2):
+        n_x, n_y = normal[0, v], normal[1, v]  # (B,)
+        q = n_x * px + n_y * py  # (A, 1, B)
+        den = n_x * ux + n_y * uy  # (A, R, B)
+        inv = 1.0 / torch.where(den == 0, 1e-30, den)  # parallel: +-huge, an empty or full interval
+        t1 = (offset[v] - q) * inv
+        t2 = (-offset[v + 2] - q) * inv
+        lo, hi = torch.minimum(t1, t2), torch.maximum(t1, t2)
+        enter = lo if enter is None else torch.maximum(enter, lo)
+        leave = hi if leave is None else torch.minimum(leave, hi)
+    return enter, leave
+
+
+def polygon_hits(cfg: SimConfig, st: State, g: Geometry, k: int, ux: Tensor, uy: Tensor) -> Tensor:
+    """Hit distance of every ray on polygon slot k, `inf` for a miss. Shape: (A, R, B)."""
+    crossing = _box_slabs if boxes_only(cfg) else _edge_planes
+    px, py = st.ant_pos[0][:, None], st.ant_pos[1][:, None]  # (A, 1, B)
+    enter, leave = crossing(g.normal[:, k], g.offset[k], px, py, ux, uy)
+    hit = (enter <= leave) & (leave >= 0) & st.level.poly_active[k]
+    return torch.where(hit, enter.clamp_min(0), math.inf)
+
+
 def lidar(cfg: SimConfig, st: State, g: Geometry) -> tuple[Tensor, Tensor]:
     """Distance and class of the first hit of every ray.
 
@@ -42,31 +99,18 @@ def lidar(cfg: SimConfig, st: State, g: Geometry) -> tuple[Tensor, Tensor]:
     ux, uy = ray_directions(cfg, st.ant_dir)  # (A, R, B)
     px, py = st.ant_pos  # (A, B)
 
-    # Polygons: entering / leaving parameters along each ray, edge plane by edge plane. Bodies
-    # lead the shapes, (K, A, R, B), so each min over bodies is an outer reduction that
-    # vectorises across worlds; the loop over a slot's V vertices is unrolled by hand (inductor
-    # tiled a middle-axis reduction over V 3x slower, measured).
-    nx, ny = g.normal  # (K, V, B)
-    pxk, pyk = px[None, :, None], py[None, :, None]  # (1, A, 1, B)
-    uxk, uyk = ux[None], uy[None]  # (1, A, R, B)
-    enter = leave = None
-    for v in range(nx.shape[1]):
-        n_x, n_y = nx[:, v, None, None], ny[:, v, None, None]  # (K, 1, 1, B)
-        num = g.offset[:, v, None, None] - (n_x * pxk + n_y * pyk)  # (K, A, 1, B)
-        den = n_x * uxk + n_y * uyk  # (K, A, R, B)
-        den = torch.where(den == 0, 1e-30, den)  # parallel: outside the plane -> t = -huge -> a miss
-        t = num / den
-        e = torch.where(den < 0, t, -math.inf)
-        lv = torch.where(den > 0, t, math.inf)
-        enter = e if enter is None else torch.maximum(enter, e)
-        leave = lv if leave is None else torch.minimum(leave, lv)
-    hit = (enter <= leave) & (leave >= 0) & st.level.poly_active[:, None, None]
-    d_k = torch.where(hit, enter.clamp_min(0), math.inf)  # (K, A, R, B)
-    # Nearest hit per class (value reductions only: they fuse, an argmin + gather did not).
+    # Polygons, one slot at a time: each slot's hits fold into its class's running minimum,
+    # so nothing of shape (K, A, R, B) is stored (inductor wrote four such buffers, 5.5 MB
+    # each at 1024 worlds, before the min over K read them back).
     N = cfg.num_cubes
-    d_mg = d_k[0]
-    d_cube = d_k[1:1 + N].amin(dim=0) if N else torch.full_like(d_mg, math.inf)
-    d_bar = d_k[1 + N:].amin(dim=0) if cfg.max_barriers else torch.full_like(d_mg, math.inf)
+    inf = torch.full_like(ux, math.inf)
+    d_mg, d_cube, d_bar = polygon_hits(cfg, st, g, 0, ux, uy), inf, inf
+    for k in range(1, cfg.num_polygons):
+        d = polygon_hits(cfg, st, g, k, ux, uy)
+        if k <= N:
+            d_cube = torch.minimum(d_cube, d)
+        else:
+            d_bar = torch.minimum(d_bar, d)
 
     # Other ants j: the ray p + t u meets the disc |x - q| = r at t = b - sqrt(b^2 - c).
     mx = px[:, None] - px[None]  # (A_j, A_i, B): other ant j minus this ant i

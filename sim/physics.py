@@ -12,9 +12,12 @@ Contacts, each with a penetration depth d, a normal n pushing body i out of body
 the contact point as offsets r_i, r_j from the two centres:
   ant-ant      discs                           (A, A, B)
   ant-polygon  disc against a convex polygon   (A, K, B)
-  poly-poly    each vertex of i inside j       (K, K, V, B)
-  poly-border  each vertex beyond a wall       (4, K, V, B)
+  poly-poly    each vertex of i inside j       (2, P, V, B): P pairs, both ways
+  poly-border  each vertex beyond a wall       (2, 1 + N, V, B): x and y walls, dynamic bodies
   ant-border   a clamp of the centre to the arena.
+Polygon pairs go through a broad phase: of the candidate pairs (at least one body dynamic),
+the `cfg.contact_pairs` whose axis-aligned bounding boxes overlap deepest are tested, by
+per-world gathers, and their corrections go back to the bodies through equality masks.
 The vertex contacts of one pair of bodies share the pair's correction (they are averaged),
 so a box lying flat on another is not pushed out twice; contacts of different pairs add.
 Ants are discs whose normals pass through their centre: contacts never turn an ant.
@@ -22,6 +25,7 @@ Ants are discs whose normals pass through their centre: contacts never turn an a
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import torch
@@ -111,14 +115,25 @@ def polygon_geometry(st: State) -> Geometry:
     return Geometry(verts, normal, offset)
 
 
-def find_contacts(cfg: SimConfig, st: State, g: Geometry) -> dict[str, Contact]:
+class Contacts(NamedTuple):
+    """All contacts at one set of positions (shapes as in the module docstring)."""
+
+    ant_ant: Contact
+    ant_poly: Contact
+    poly_poly: Contact | None  # (2, P, V, B); None when the world has no candidate pair
+    poly_border: Contact  # (2, 1 + N, V, B): x and y walls, dynamic bodies only
+    pair_i: Tensor | None  # (2, P, B) int64, polygon slot of side i of each poly_poly contact
+    pair_j: Tensor | None  # (2, P, B) int64, polygon slot of side j
+
+    def by_kind(self) -> dict[str, Contact]:
+        """The contact kinds present, by name."""
+        return {k: c for k, c in zip(self._fields[:4], self[:4]) if c is not None}
+
+
+def find_contacts(cfg: SimConfig, st: State, g: Geometry) -> Contacts:
     """All contacts at the current positions, by kind (see the module docstring)."""
-    return {
-        "ant_ant": _ant_ant(cfg, st),
-        "ant_poly": _ant_poly(cfg, st, g),
-        "poly_poly": _poly_poly(st, g),
-        "poly_border": _poly_border(cfg, st, g),
-    }
+    pp, pi, pj = _poly_poly(cfg, st, g)
+    return Contacts(_ant_ant(cfg, st), _ant_poly(cfg, st, g), pp, _poly_border(cfg, st, g), pi, pj)
 
 
 def _ant_ant(cfg: SimConfig, st: State) -> Contact:
@@ -183,47 +198,131 @@ def _ant_poly(cfg: SimConfig, st: State, g: Geometry) -> Contact:
                     lv.poly_inv_mass[None], lv.poly_inv_inertia[None], 1.0, mask)
 
 
-def _poly_poly(st: State, g: Geometry) -> Contact:
+def candidate_pairs(cfg: SimConfig) -> tuple[list[int], list[int]]:
+    """Polygon slot pairs (i < j) that can touch: i dynamic (MacGuffin or cube), j any later
+    slot. Barriers are static and never touch each other, so no pair of two is a candidate."""
+    K, dyn = cfg.num_polygons, 1 + cfg.num_cubes
+    pairs = [(i, j) for i in range(dyn) for j in range(i + 1, K)]
+    return [i for i, _ in pairs], [j for _, j in pairs]
+
+
+def take(x: Tensor, slot: Tensor, axis: int, selects: bool | None = None) -> Tensor:
+    """Per-world gather along x's polygon axis: x[..., slot[s, b], ..., b].
+
+    Compiled, a chain of `where`s over the K slots: inductor's gather of a per-world index
+    loads lane by lane on a CPU, the selects are plain vector code. Eager, one torch.gather
+    (one op instead of K). Both give the same values (tests/test_physics.py).
+
+    Args:
+        x: (..., K, [V,] B), the polygon axis at `axis`.
+        slot: polygon slots. Shape: (S..., B), int64.
+        selects: force the `where` chain (True) or the gather (False); None: by compilation.
+
+    Returns:
+        x's shape with the polygon axis replaced by S...
+    """
+    pre, rest, B = x.shape[:axis], x.shape[axis + 1:-1], x.shape[-1]
+    S = slot.shape[:-1]
+    if not (torch.compiler.is_compiling() if selects is None else selects):  # a fact of the trace
+        q = slot.reshape(-1, *([1] * len(rest)), B).expand(*pre, slot[..., 0].numel(), *rest, B)
+        return torch.gather(x, axis, q).unflatten(axis, S)
+    m = slot.reshape(*S, *([1] * len(rest)), B)
+    at = lambda k: x.select(axis, k).reshape(*pre, *([1] * len(S)), *rest, B)  # noqa: E731
+    out = at(0)
+    for k in range(1, x.shape[axis]):
+        out = torch.where(m == k, at(k), out)
+    return out.expand(*pre, *S, *rest, B)
+
+
+def pair_separation(cfg: SimConfig, st: State, g: Geometry) -> tuple[Tensor, Tensor, Tensor]:
+    """Signed separation of the bounding boxes of every candidate pair: > 0 apart, <= 0
+    overlapping (more negative: deeper), inf where a slot is empty.
+
+    Returns:
+        sep (C, B), and the pairs' slots i and j, (C,) each.
+    """
+    I0, J0 = candidate_pairs(cfg)
+    dev = g.verts.device
+    vx, vy = g.verts  # (K, V, B); barriers are axis-aligned, so their boxes are exact
+    lox, hix, loy, hiy = vx[:, 0], vx[:, 0], vy[:, 0], vy[:, 0]
+    for v in range(1, vx.shape[1]):
+        lox, hix = torch.minimum(lox, vx[:, v]), torch.maximum(hix, vx[:, v])
+        loy, hiy = torch.minimum(loy, vy[:, v]), torch.maximum(hiy, vy[:, v])
+    cx, cy, hx, hy = (lox + hix) / 2, (loy + hiy) / 2, (hix - lox) / 2, (hiy - loy) / 2  # (K, B)
+    it, jt = torch.tensor(I0, device=dev), torch.tensor(J0, device=dev)
+    sep = torch.maximum((cx[it] - cx[jt]).abs() - hx[it] - hx[jt], (cy[it] - cy[jt]).abs() - hy[it] - hy[jt])
+    return torch.where(st.level.poly_active[it] & st.level.poly_active[jt], sep, math.inf), it, jt
+
+
+def _poly_poly(cfg: SimConfig, st: State, g: Geometry):
+    """Vertex-in-polygon contacts of the `cfg.contact_pairs` candidate pairs whose bounding
+    boxes overlap deepest (a broad phase: a pair whose boxes do not overlap cannot touch).
+
+    Each selected pair (i, j) is tested both ways, vertices of i inside j (direction 0) and
+    of j inside i (direction 1), so contact fields are (2, P, V, B) and side i of direction 1
+    is body j. Returns (contact, slots of side i, slots of side j), the slots (2, P, B), or
+    three Nones without candidates.
+    """
+    I0, J0 = candidate_pairs(cfg)
+    if not I0:  # a static fact of the config, not of the data
+        return None, None, None
     lv = st.level
-    K = lv.poly_active.shape[0]
-    vx, vy = g.verts[0][:, None], g.verts[1][:, None]  # (K, 1, V, B): vertex v of body i
+    P = min(cfg.contact_pairs, len(I0))
+    sep, it, jt = pair_separation(cfg, st, g)
+    near, sel = torch.topk(sep, P, dim=0, largest=False, sorted=False)  # (P, B)
+    pi, pj = it[sel], jt[sel]  # (P, B) slots
+    a, b = torch.stack([pi, pj]), torch.stack([pj, pi])  # (2, P, B): sides i and j of each direction
+    qx, qy = take(g.verts, a, 1)  # (2, P, V, B): the vertices of side i
+    nwx, nwy = take(g.normal, b, 1)  # the edge planes of side j
+    off = take(g.offset, b, 0)
     depth = nx = ny = None
-    for e in range(g.offset.shape[1]):  # edge e of body j
-        n_x, n_y = g.normal[0][None, :, e, None], g.normal[1][None, :, e, None]  # (1, K, 1, B)
-        inside = g.offset[None, :, e, None] - (n_x * vx + n_y * vy)  # (K, K, V, B), > 0 inside the plane
+    for e in range(off.shape[2]):  # edge e of side j
+        n_x, n_y = nwx[:, :, e, None], nwy[:, :, e, None]  # (2, P, 1, B)
+        inside = off[:, :, e, None] - (n_x * qx + n_y * qy)  # (2, P, V, B), > 0 inside the plane
         if e == 0:
             depth, nx, ny = inside, n_x.expand_as(inside), n_y.expand_as(inside)
             continue
         shallower = inside < depth
-        depth = torch.where(shallower, inside, depth)  # how far vertex v of i is inside j
+        depth = torch.where(shallower, inside, depth)  # how far vertex v of side i is inside side j
         nx, ny = torch.where(shallower, n_x, nx), torch.where(shallower, n_y, ny)
-    act = lv.poly_active
-    eye = torch.eye(K, dtype=torch.bool, device=vx.device)[:, :, None, None]
-    mask = act[:, None, None] & act[None, :, None] & ~eye & (lv.poly_vertex_weight[:, None] > 0)
-    touch = (mask & (depth > 0)).float().sum(dim=2)  # (K, K, B)
-    weight = 1.0 / (touch + touch.transpose(0, 1)).clamp_min(1.0)  # both directions share a pair
-    cx, cy = st.poly_pos
-    ci = lambda c: c[:, None, None]  # noqa: E731
-    cj = lambda c: c[None, :, None]  # noqa: E731
-    return _contact(depth, nx, ny, vx - ci(cx), vy - ci(cy), vx - cj(cx), vy - cj(cy),
-                    ci(lv.poly_inv_mass), ci(lv.poly_inv_inertia), cj(lv.poly_inv_mass), cj(lv.poly_inv_inertia),
-                    weight[:, :, None], mask)
+    mask = (near <= 0)[None, :, None] & (take(lv.poly_vertex_weight, a, 0) > 0)
+    touch = (mask & (depth > 0)).float().sum(dim=(0, 2), keepdim=True)  # (1, P, 1, B)
+    weight = 1.0 / touch.clamp_min(1.0)  # both directions share a pair
+    # Side j of a direction is side i of the other: gather side i once, flip for side j.
+    ci = take(st.poly_pos, a, 1)[..., None, :]  # (2, 2, P, 1, B)
+    cj = ci.flip(1)
+    wi, ii = take(lv.poly_inv_mass, a, 0)[:, :, None], take(lv.poly_inv_inertia, a, 0)[:, :, None]  # (2, P, 1, B)
+    contact = _contact(depth, nx, ny, qx - ci[0], qy - ci[1], qx - cj[0], qy - cj[1],
+                       wi, ii, wi.flip(0), ii.flip(0), weight, mask)
+    return contact, a, b
 
 
 def _poly_border(cfg: SimConfig, st: State, g: Geometry) -> Contact:
+    """Vertices of the dynamic bodies (slots 0..N) beyond a wall, one contact per axis: a body
+    is far smaller than the arena, so it never reaches both walls of one axis (barriers are
+    static and never need the walls)."""
     lv = st.level
-    L = cfg.arena_half
-    vx, vy = g.verts  # (K, V, B)
-    depth = torch.stack([-L - vx, vx - L, -L - vy, vy - L])  # (4, K, V, B): left, right, bottom, top
-    dev = vx.device
-    nx = torch.tensor([1.0, -1.0, 0.0, 0.0], device=dev)[:, None, None, None]
-    ny = torch.tensor([0.0, 0.0, 1.0, -1.0], device=dev)[:, None, None, None]
-    mask = lv.poly_active[None, :, None] & (lv.poly_vertex_weight[None] > 0)
-    touch = (mask & (depth > 0)).float().sum(dim=2, keepdim=True)  # (4, K, 1, B)
-    cx, cy = st.poly_pos[0][:, None], st.poly_pos[1][:, None]
-    zero = torch.zeros((), device=dev)
-    return _contact(depth, nx, ny, vx - cx, vy - cy, zero, zero, lv.poly_inv_mass[:, None], lv.poly_inv_inertia[:, None],
-                    zero, zero, 1.0 / touch.clamp_min(1.0), mask)
+    D = 1 + cfg.num_cubes
+    v = g.verts[:, :D]  # (2, D, V, B)
+    depth = v.abs() - cfg.arena_half  # (2, D, V, B): beyond the x walls, beyond the y walls
+    toward = -torch.sign(v)  # the normal points back into the arena
+    zero = torch.zeros((), device=v.device)
+    nx, ny = torch.stack([toward[0], zero.expand_as(toward[0])]), torch.stack([zero.expand_as(toward[1]), toward[1]])
+    mask = lv.poly_active[None, :D, None] & (lv.poly_vertex_weight[None, :D] > 0)
+    touch = (mask & (depth > 0)).float().sum(dim=2, keepdim=True)  # (2, D, 1, B)
+    cx, cy = st.poly_pos[0][:D, None], st.poly_pos[1][:D, None]
+    return _contact(depth, nx, ny, v[0] - cx, v[1] - cy, zero, zero, lv.poly_inv_mass[:D, None],
+                    lv.poly_inv_inertia[:D, None], zero, zero, 1.0 / touch.clamp_min(1.0), mask)
+
+
+def _scatter(value: Tensor, slot: Tensor, K: int) -> Tensor:
+    """Per-body sums of per-contact values: value (2, P, V, B) onto slot (2, P, B) -> (K, B).
+
+    Equality masks and a sum rather than scatter_add: pointwise work the compiler fuses.
+    """
+    value = value.sum(dim=2)  # (2, P, B)
+    k = torch.arange(K, device=value.device)[:, None, None, None]
+    return torch.where(slot[None] == k, value[None], 0.0).sum(dim=(1, 2))
 
 
 class Deltas(NamedTuple):
@@ -234,16 +333,27 @@ class Deltas(NamedTuple):
     poly_t: Tensor
 
 
-def sum_deltas(cs: dict[str, Contact], side_fn) -> Deltas:
-    """Per-body sums of the per-contact corrections `side_fn(contact) -> (side i, side j)`."""
-    (aax, aay, _), _ = side_fn(cs["ant_ant"])  # side j of ant-ant is the (j, i) entry's side i
-    (apx, apy, _), (pax, pay, pat) = side_fn(cs["ant_poly"])
-    (ppx, ppy, ppt), (qqx, qqy, qqt) = side_fn(cs["poly_poly"])
-    (pbx, pby, pbt), _ = side_fn(cs["poly_border"])
-    ant_x = aax.sum(1) + apx.sum(1)
-    ant_y = aay.sum(1) + apy.sum(1)
-    poly = lambda a, b, c, d: a.sum(0) + b.sum((1, 2)) + c.sum((0, 2)) + d.sum((0, 2))  # noqa: E731
-    return Deltas(ant_x, ant_y, poly(pax, ppx, qqx, pbx), poly(pay, ppy, qqy, pby), poly(pat, ppt, qqt, pbt))
+def sum_deltas(cs: Contacts, sides: dict[str, tuple]) -> Deltas:
+    """Per-body sums of per-contact corrections.
+
+    Args:
+        sides: by contact kind, ((x, y, turn) of side i, (x, y, turn) of side j), each
+            shaped as that kind's contacts.
+    """
+    (aax, aay, _), _ = sides["ant_ant"]  # side j of ant-ant is the (j, i) entry's side i
+    (apx, apy, _), (pax, pay, pat) = sides["ant_poly"]
+    (pbx, pby, pbt), _ = sides["poly_border"]
+    K, D = cs.ant_poly.lam.shape[1], cs.poly_border.lam.shape[1]
+
+    def border(x: Tensor) -> Tensor:  # (2, D, V, B) -> (K, B): barrier slots never touch a wall
+        x = x.sum((0, 2))
+        return x if D == K else torch.cat([x, x.new_zeros(K - D, x.shape[-1])])
+
+    poly = [pa.sum(0) + border(pb) for pa, pb in ((pax, pbx), (pay, pby), (pat, pbt))]
+    if cs.poly_poly is not None:
+        si, sj = sides["poly_poly"]
+        poly = [p + _scatter(a, cs.pair_i, K) + _scatter(b, cs.pair_j, K) for p, a, b in zip(poly, si, sj)]
+    return Deltas(aax.sum(1) + apx.sum(1), aay.sum(1) + apy.sum(1), *poly)
 
 
 def substep(cfg: SimConfig, st: State, force: Tensor, torque: Tensor, iterations: int = SOLVER_ITERATIONS) -> State:
@@ -272,7 +382,7 @@ def substep(cfg: SimConfig, st: State, force: Tensor, torque: Tensor, iterations
     for _ in range(iterations):  # a fixed count of Jacobi iterations
         cur = st.replace(ant_pos=ant_pos, poly_pos=poly_pos, poly_rot=geometry.rotate(rot0, poly_turn))
         cs = find_contacts(cfg, cur, polygon_geometry(cur))
-        d = sum_deltas(cs, _position_deltas)
+        d = sum_deltas(cs, {k: _position_deltas(c) for k, c in cs.by_kind().items()})
         ant_pos = (ant_pos + torch.stack([d.ant_x, d.ant_y])).clamp(-L, L)
         poly_pos = poly_pos + torch.stack([d.poly_x, d.poly_y])
         poly_turn = poly_turn + d.poly_t
@@ -302,16 +412,18 @@ def substep(cfg: SimConfig, st: State, force: Tensor, torque: Tensor, iterations
     # pass computes, so the compiler evaluates both from one contact search instead of two.
     mu = cfg.contact_friction
     pv, pw = st.poly_vel, st.poly_angvel
+    D = 1 + cfg.num_cubes  # dynamic slots, the only ones with border contacts
     f = {
         # Ants: contact points sit on the line through their centres (r = 0), so spin adds nothing.
-        "ant_ant": _friction_deltas(cs["ant_ant"], v_in[:, :, None], 0.0, v_in[:, None], 0.0, mu, h),
-        "ant_poly": _friction_deltas(cs["ant_poly"], v_in[:, :, None], 0.0, pv[:, None], pw[None], mu, h),
-        "poly_poly": _friction_deltas(cs["poly_poly"], pv[:, :, None, None], pw[:, None, None],
-                                      pv[:, None, :, None], pw[None, :, None], mu, h),
-        "poly_border": _friction_deltas(cs["poly_border"], pv[:, None, :, None], pw[None, :, None],
+        "ant_ant": _friction_deltas(cs.ant_ant, v_in[:, :, None], 0.0, v_in[:, None], 0.0, mu, h),
+        "ant_poly": _friction_deltas(cs.ant_poly, v_in[:, :, None], 0.0, pv[:, None], pw[None], mu, h),
+        "poly_border": _friction_deltas(cs.poly_border, pv[:, None, :D, None], pw[None, :D, None],
                                         torch.zeros((), device=pv.device).expand(2), 0.0, mu, h),
     }
-    dv = sum_deltas(f, lambda pair: pair)
+    if cs.poly_poly is not None:
+        vi, oi = take(pv, cs.pair_i, 1)[..., None, :], take(pw, cs.pair_i, 0)[:, :, None]  # side j: flipped
+        f["poly_poly"] = _friction_deltas(cs.poly_poly, vi, oi, vi.flip(1), oi.flip(0), mu, h)
+    dv = sum_deltas(cs, f)
     ant_v = ant_v + act * torch.stack([dv.ant_x, dv.ant_y])
     poly_v = poly_v + torch.stack([dv.poly_x, dv.poly_y])
     poly_w = poly_w + dv.poly_t

@@ -107,13 +107,14 @@ class Sim:
             results up to float rounding (tests/test_slow.py).
         solver_iterations: Jacobi iterations of the contact solver per substep
             (`physics.SOLVER_ITERATIONS` says what the default buys).
-        block_worlds: step the worlds in blocks of at most this many, one after another, so
-            each block's intermediates stay in cache. Measured at 4096 worlds: one block 28k
-            env-steps/s, blocks of 2048 30k, 1024 39k, 512 31k.
+        block_worlds: step the worlds in blocks of at most this many, one after another (cache
+            blocking). It paid while LiDAR and contacts built (K, ...) intermediates (at 4096
+            worlds: one block 28k env-steps/s, blocks of 1024 39k); since they fold per slot,
+            4096 worlds run faster as one block than as four (36k against 32.5k, back to back).
     """
 
     def __init__(self, cfg: SimConfig, num_worlds: int, device: str | torch.device = "cpu", world_offset: int = 0,
-                 compile: bool = False, solver_iterations: int = physics.SOLVER_ITERATIONS, block_worlds: int = 1024):
+                 compile: bool = False, solver_iterations: int = physics.SOLVER_ITERATIONS, block_worlds: int = 4096):
         if not isinstance(num_worlds, int) or num_worlds < 1:
             raise ConfigError(f"num_worlds = {num_worlds!r} is invalid: it must be an integer >= 1.")
         if not isinstance(solver_iterations, int) or not 1 <= solver_iterations <= 16:

@@ -68,7 +68,7 @@ def test_nothing_overlaps_at_spawn():
     st = state_from_level(lv, torch.arange(B))
     g = physics.polygon_geometry(st)
     cs = physics.find_contacts(CFG, st, g)
-    for kind, c in cs.items():
+    for kind, c in cs.by_kind().items():
         assert torch.all(c.lam == 0), f"{kind} contacts at spawn"
     L = CFG.arena_half
     assert torch.all(st.ant_pos.abs() <= L - CFG.ant_radius)

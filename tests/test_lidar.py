@@ -105,3 +105,24 @@ def test_lidar_agrees_with_a_ray_march(bx, by, angle, w, h, heading):
     on_box = box_sdf(hx, hy).abs() < 1e-3
     on_border = (torch.maximum(hx.abs(), hy.abs()) - CFG.arena_half).abs() < 1e-3
     assert (on_box | on_border | (d == 0)).all()
+
+
+def test_box_slabs_equal_the_edge_planes():
+    """The boxes-only slab test gives the general edge-plane test's hit distances on whole
+    levels (rays inside, outside, grazing and parallel to faces)."""
+    from sim.world import Sim
+    cfg = SimConfig()
+    assert lidar.boxes_only(cfg) and not lidar.boxes_only(cfg.replace(cube_sides=5))
+    sim = Sim(cfg, 64)
+    st = sim.state
+    g = physics.polygon_geometry(st)
+    ux, uy = lidar.ray_directions(cfg, st.ant_dir)
+    px, py = st.ant_pos[0][:, None], st.ant_pos[1][:, None]
+    dists = []
+    for crossing in (lidar._edge_planes, lidar._box_slabs):
+        rows = [crossing(g.normal[:, k], g.offset[k], px, py, ux, uy) for k in range(cfg.num_polygons)]
+        enter, leave = torch.stack([r[0] for r in rows]), torch.stack([r[1] for r in rows])
+        dists.append(torch.where((enter <= leave) & (leave >= 0), enter.clamp_min(0), math.inf))
+    hits = torch.isfinite(dists[0])
+    assert torch.equal(hits, torch.isfinite(dists[1])) and hits.float().mean() > 0.05
+    assert torch.allclose(dists[0][hits], dists[1][hits], atol=1e-4)

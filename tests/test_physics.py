@@ -8,6 +8,7 @@ import torch
 from sim import physics
 from sim.config import SimConfig
 from sim.scene import make_scene
+from sim.state import flatten
 from sim.world import Sim
 
 # After every step, no body overlaps a static one (barrier or border) by more than this.
@@ -19,10 +20,11 @@ def static_overlap(cfg: SimConfig, sim: Sim) -> float:
     st = sim.state
     cs = physics.find_contacts(cfg, st, physics.polygon_geometry(st))
     static = st.level.poly_inv_mass == 0  # (K, B)
-    ap = cs["ant_poly"].depth * static[None]
-    pp = cs["poly_poly"].depth * static[None, :, None]  # vertex of a dynamic body inside a static one
-    pp = pp * (st.level.poly_inv_mass[:, None, None] > 0)
-    pb = cs["poly_border"].depth * (st.level.poly_inv_mass[None, :, None] > 0)
+    ap = cs.ant_poly.depth * static[None]
+    side_static = lambda idx: torch.gather(static, 0, idx.flatten(0, 1)).unflatten(0, idx.shape[:2])  # noqa: E731
+    # a vertex of a dynamic body inside a static one
+    pp = cs.poly_poly.depth * (side_static(cs.pair_j) & ~side_static(cs.pair_i))[:, :, None]
+    pb = cs.poly_border.depth  # dynamic bodies only
     ants_out = (st.ant_pos.abs() - (cfg.arena_half - cfg.ant_radius)).clamp_min(0)
     return max(ap.max().item(), pp.max().item(), pb.max().item(), ants_out.max().item())
 
@@ -190,3 +192,59 @@ def test_friction_between_bodies_drags_along_the_face():
     assert abs(dy0) < 0.01
     assert 0.05 < dy5 < dy10
     assert ant10 < ant5 < ant0
+
+
+def test_broad_phase_step_equals_the_all_pairs_step():
+    """From every state of a scripted push (the MacGuffin driven into cubes and barriers), one
+    step with the default `contact_pairs` equals the step that tests every candidate pair."""
+    from eval.policies import scripted_policy
+    cfg = SimConfig(max_steps=300)
+    every = cfg.replace(contact_pairs=len(physics.candidate_pairs(cfg)[0]))
+    B = 12
+    sim = Sim(cfg, B)
+    push = scripted_policy(cfg)
+    most = touching = worst = 0.0
+    for t in range(120):
+        a = push(None, sim.state)
+        if t % 3 == 0:  # every third step, to save time
+            st, act = sim.state, a.permute(2, 1, 0)
+            sep, _, _ = physics.pair_separation(cfg, st, physics.polygon_geometry(st))
+            overlaps = (sep <= 0).sum(0)
+            most, touching = max(most, overlaps.max().item()), touching + (overlaps > 0).sum().item()
+            mine, full = physics.physics_step(cfg, st, act), physics.physics_step(every, st, act)
+            for x, y in zip(flatten(mine)[:9], flatten(full)[:9], strict=True):  # the moving fields
+                worst = max(worst, (x.float() - y.float()).abs().max().item())
+        sim.step(a)
+    assert touching >= 40  # the comparison saw many world-steps with polygons in contact (63 of 480)
+    assert most <= cfg.contact_pairs
+    assert worst < 1e-5, worst
+
+
+def test_broad_phase_keeps_the_deepest_overlap():
+    """With room for one pair, of two overlapping pairs only the deeper one is pushed apart
+    (in one substep: the next one finds the other pair deepest)."""
+    boxes = {1: (-10.0, 0.0, 0.0, 1.0, 1.0), 2: (-9.3, 0.0, 0.0, 1.0, 3.0),  # overlap 0.3
+             0: (0.0, 0.0, 0.0, 3.0, 3.0), 3: (1.9, 0.0, 0.0, 1.0, 1.0)}  # overlap 0.1
+    moved = {}
+    for pairs in (1, 2):
+        cfg = SimConfig(contact_pairs=pairs, substeps=1)
+        st = make_scene(cfg, ants=[], boxes=boxes)
+        out = physics.physics_step(cfg, st, torch.zeros(3, cfg.num_ants, 1))
+        moved[pairs] = (out.poly_pos - st.poly_pos)[0, :4, 0].abs()
+    assert (moved[1][1:3] > 0.05).all() and (moved[1][[0, 3]] == 0).all()
+    assert (moved[2] > 0).all() and torch.equal(moved[2][1:3], moved[1][1:3])
+
+
+def test_take_by_selects_equals_take_by_gather():
+    """The compiled path's `where` chain and the eager path's gather pick the same values."""
+    gen = torch.Generator().manual_seed(0)
+    K, V, B = 9, 4, 7
+    slot = torch.randint(0, K, (2, 3, B), generator=gen)
+    for x, axis in ((torch.randn(K, B, generator=gen), 0), (torch.randn(2, K, V, B, generator=gen), 1),
+                    (torch.randn(K, V, B, generator=gen), 0), (torch.randn(2, K, B, generator=gen), 1)):
+        by_gather, by_selects = physics.take(x, slot, axis, selects=False), physics.take(x, slot, axis, selects=True)
+        assert by_gather.shape == by_selects.shape == (*x.shape[:axis], 2, 3, *x.shape[axis + 1:])
+        assert torch.equal(by_gather, by_selects)
+        b = 5  # one entry by hand
+        assert torch.equal(by_gather[..., 1, 2, b] if x.dim() == 2 + axis else by_gather[..., 1, 2, :, b],
+                           x.select(axis, int(slot[1, 2, b]))[..., b])
