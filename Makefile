@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 .PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-lstm \
-	train-mlp train-hive-maxstd ablate-pooling save-run publish table team-size plots render demo clean
+	train-mlp train-hive-maxstd train-hive-lstm-maxstd ablate-pooling save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -68,11 +68,16 @@ train-hive-lstm: $(STAMP)
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
 
-# A second round, started: the non-recurrent model with the action std capped at 1 (README,
-# "Why it falls short"); the same flags otherwise, at train-hive's budget (1,453 iterations).
+# A second round: the non-recurrent and the recurrent model with the action std capped at 1
+# (README, "Why it falls short"); the same flags otherwise, at train-hive's budget (1,453
+# iterations, 23.8M env-steps).
 train-hive-maxstd: ITERS = 1453
 train-hive-maxstd: $(STAMP)
 	$(call train_run,hive-maxstd,--model hive --max-std 1.0)
+
+train-hive-lstm-maxstd: ITERS = 1453
+train-hive-lstm-maxstd: $(STAMP)
+	$(call train_run,hive-lstm-maxstd,--model hive-lstm --max-std 1.0)
 
 # The pooling ablation: the non-recurrent model with mean, no and max pooling (attention is
 # train-hive), at train-hive's budget: 1,453 iterations (23.8M env-steps), where that run stopped.

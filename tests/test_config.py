@@ -16,6 +16,8 @@ from sim.world import Sim
     ({"min_barriers": 4}, "min_barriers"),
     ({"min_active_ants": 6}, "min_active_ants"),
     ({"substeps": 0}, "substeps"),
+    ({"contact_pairs": 0}, "contact_pairs"),
+    ({"contact_pairs": 2.5}, "contact_pairs"),
     ({"ground_friction": -1.0}, "ground_friction"),
 ])
 def test_bad_value_names_the_field(changes, field):
