@@ -122,8 +122,8 @@ class Contacts(NamedTuple):
     ant_poly: Contact
     poly_poly: Contact | None  # (2, P, V, B); None when the world has no candidate pair
     poly_border: Contact  # (2, 1 + N, V, B): x and y walls, dynamic bodies only
-    pair_i: Tensor | None  # (2, P, B) int64, polygon slot of side i of each poly_poly contact
-    pair_j: Tensor | None  # (2, P, B) int64, polygon slot of side j
+    pair_i: Tensor | None  # (2, P, B) int64, polygon slot of side i of each poly_poly contact;
+    # side j's slots are pair_i.flip(0) (direction 1 swaps the pair's roles)
 
     def by_kind(self) -> dict[str, Contact]:
         """The contact kinds present, by name."""
@@ -132,8 +132,8 @@ class Contacts(NamedTuple):
 
 def find_contacts(cfg: SimConfig, st: State, g: Geometry) -> Contacts:
     """All contacts at the current positions, by kind (see the module docstring)."""
-    pp, pi, pj = _poly_poly(cfg, st, g)
-    return Contacts(_ant_ant(cfg, st), _ant_poly(cfg, st, g), pp, _poly_border(cfg, st, g), pi, pj)
+    pp, pair_i = _poly_poly(cfg, st, g)
+    return Contacts(_ant_ant(cfg, st), _ant_poly(cfg, st, g), pp, _poly_border(cfg, st, g), pair_i)
 
 
 def _ant_ant(cfg: SimConfig, st: State) -> Contact:
@@ -260,18 +260,18 @@ def _poly_poly(cfg: SimConfig, st: State, g: Geometry):
 
     Each selected pair (i, j) is tested both ways, vertices of i inside j (direction 0) and
     of j inside i (direction 1), so contact fields are (2, P, V, B) and side i of direction 1
-    is body j. Returns (contact, slots of side i, slots of side j), the slots (2, P, B), or
-    three Nones without candidates.
+    is body j. Returns (contact, slots of side i (2, P, B)), or two Nones without candidates.
     """
     I0, J0 = candidate_pairs(cfg)
     if not I0:  # a static fact of the config, not of the data
-        return None, None, None
+        return None, None
     lv = st.level
     P = min(cfg.contact_pairs, len(I0))
     sep, it, jt = pair_separation(cfg, st, g)
     near, sel = torch.topk(sep, P, dim=0, largest=False, sorted=False)  # (P, B)
     pi, pj = it[sel], jt[sel]  # (P, B) slots
-    a, b = torch.stack([pi, pj]), torch.stack([pj, pi])  # (2, P, B): sides i and j of each direction
+    a = torch.stack([pi, pj])  # (2, P, B): side i of each direction
+    b = a.flip(0)  # side j
     qx, qy = take(g.verts, a, 1)  # (2, P, V, B): the vertices of side i
     nwx, nwy = take(g.normal, b, 1)  # the edge planes of side j
     off = take(g.offset, b, 0)
@@ -294,7 +294,7 @@ def _poly_poly(cfg: SimConfig, st: State, g: Geometry):
     wi, ii = take(lv.poly_inv_mass, a, 0)[:, :, None], take(lv.poly_inv_inertia, a, 0)[:, :, None]  # (2, P, 1, B)
     contact = _contact(depth, nx, ny, qx - ci[0], qy - ci[1], qx - cj[0], qy - cj[1],
                        wi, ii, wi.flip(0), ii.flip(0), weight, mask)
-    return contact, a, b
+    return contact, a
 
 
 def _poly_border(cfg: SimConfig, st: State, g: Geometry) -> Contact:
@@ -352,7 +352,7 @@ def sum_deltas(cs: Contacts, sides: dict[str, tuple]) -> Deltas:
     poly = [pa.sum(0) + border(pb) for pa, pb in ((pax, pbx), (pay, pby), (pat, pbt))]
     if cs.poly_poly is not None:
         si, sj = sides["poly_poly"]
-        poly = [p + _scatter(a, cs.pair_i, K) + _scatter(b, cs.pair_j, K) for p, a, b in zip(poly, si, sj)]
+        poly = [p + _scatter(a, cs.pair_i, K) + _scatter(b, cs.pair_i.flip(0), K) for p, a, b in zip(poly, si, sj)]
     return Deltas(aax.sum(1) + apx.sum(1), aay.sum(1) + apy.sum(1), *poly)
 
 

@@ -23,7 +23,7 @@ def static_overlap(cfg: SimConfig, sim: Sim) -> float:
     ap = cs.ant_poly.depth * static[None]
     side_static = lambda idx: torch.gather(static, 0, idx.flatten(0, 1)).unflatten(0, idx.shape[:2])  # noqa: E731
     # a vertex of a dynamic body inside a static one
-    pp = cs.poly_poly.depth * (side_static(cs.pair_j) & ~side_static(cs.pair_i))[:, :, None]
+    pp = cs.poly_poly.depth * (side_static(cs.pair_i.flip(0)) & ~side_static(cs.pair_i))[:, :, None]
     pb = cs.poly_border.depth  # dynamic bodies only
     ants_out = (st.ant_pos.abs() - (cfg.arena_half - cfg.ant_radius)).clamp_min(0)
     return max(ap.max().item(), pp.max().item(), pb.max().item(), ants_out.max().item())
