@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 .PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-lstm \
-	train-mlp train-hive-maxstd train-hive-lstm-maxstd ablate-pooling save-run publish table team-size plots render demo clean
+	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma ablate-pooling save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -78,6 +78,12 @@ train-hive-maxstd: $(STAMP)
 train-hive-lstm-maxstd: ITERS = 1453
 train-hive-lstm-maxstd: $(STAMP)
 	$(call train_run,hive-lstm-maxstd,--model hive-lstm --max-std 1.0)
+
+# A third round: the non-recurrent model with the original's discount, gamma 0.998 (ours is
+# 0.99), the rest as train-hive, at its budget (README, "Why it falls short").
+train-hive-gamma: ITERS = 1453
+train-hive-gamma: $(STAMP)
+	$(call train_run,hive-gamma,--model hive --ppo.gamma 0.998)
 
 # The pooling ablation: the non-recurrent model with mean, no and max pooling (attention is
 # train-hive), at train-hive's budget: 1,453 iterations (23.8M env-steps), where that run stopped.

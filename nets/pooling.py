@@ -16,11 +16,13 @@ POOLINGS = ("attention", "mean", "max", "none")
 class AttentionPool(nn.Module):
     """Multi-head attention with one learned query over the active ants' messages.
 
-    Equal to ``nn.MultiheadAttention`` with a single learned query, rewritten so that no
-    W x W matmul runs per ant: with one query, head h's score of message m is
-    q_h . (W_k m)_h = m . (W_k,h^T q_h), one W x H matmul for all heads; and the values'
-    projection commutes with the weighted sum, so W_v runs once per world on the H
-    weighted sums of raw messages instead of once per ant.
+    Equal to ``nn.MultiheadAttention`` with a single learned query, rewritten for the CPU:
+    with one query, head h's score of message m is q_h . (W_k m)_h = m . (W_k,h^T q_h), so
+    the keys fold into one W x H matmul for all heads; the values are projected per ant (one
+    tall (ants, W) x (W, W) matmul) and each head's slice is summed over the ants with its
+    weights, elementwise. (Projecting after the weighted sum saves that matmul's FLOPs but
+    needs one tiny (H x A) @ (A x W) matmul per world, which ran at a few percent of the
+    matmul peak and took 19% of a PPO update at width 128 under the profiler.)
     """
 
     def __init__(self, width: int, heads: int) -> None:
@@ -46,11 +48,9 @@ class AttentionPool(nn.Module):
         # a finite fill keeps the backward pass free of NaN when a world has no active ant
         scores = scores.masked_fill(~mask[..., None], -1e9)
         weights = torch.softmax(scores, dim=-2) * mask[..., None]  # (..., A, H); all inactive -> 0
-        mixed = torch.einsum("...ah,...aw->...hw", weights.to(dt), msgs)  # (..., H, W)
-        wv = self.v_proj.weight.view(H, dh, W)
-        heads = torch.einsum("...hw,hdw->...hd", mixed, wv.to(dt))  # (..., H, dh)
-        # softmax weights sum to 1 over the ants, so each head gets v_proj's bias once (0 if none active)
-        heads = heads + self.v_proj.bias.view(H, dh) * weights.sum(-2)[..., None]
+        values = self.v_proj(msgs).view(*lead, A, H, dh)  # (..., A, H, dh), v_proj's bias included
+        # weights of inactive ants are 0 and sum to 1 (or 0 with no active ant) over the rest
+        heads = (weights.to(values.dtype)[..., None] * values).sum(-3)  # (..., H, dh)
         return self.out_proj(heads.reshape(*lead, W)), weights.mean(-1)
 
 
