@@ -485,6 +485,9 @@ def _bench_train(args: Bench, cfg: SimConfig) -> dict:
     print(f"  networks: {r['model_flops_per_env_step'] / 1e6:.2f} MFLOP per env-step, "
           f"{r['model_gflops_per_s']:.1f} GFLOP/s against a {r['peak_gflops_per_s']:.1f} GFLOP/s matmul peak "
           f"({r['fraction_of_peak']:.0%}); non-network share {r['non_network_share']:.0%}")
+    print(f"  their matmuls alone: {r['matmuls_alone_s']:.2f} s per iteration "
+          f"({r['matmul_share_of_network']:.0%} of the networks' time), "
+          f"{r['matmul_ceiling_gflops_per_s']:.1f} GFLOP/s: the most these shapes allow")
     return r
 
 

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 from eval.plots import read_metrics
+from ppo.config import PPOConfig
 
 
 def summarize_run(run: str | Path, last: int = 100) -> dict:
@@ -35,6 +36,7 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "model": model.get("model"),
         "pooling": model.get("pooling"),
         "max_std": model.get("max_std"),
+        "gamma": cfg.get("ppo", {}).get("gamma"),
         "iterations": end["iteration"] + 1,
         "planned_iterations": cfg.get("iterations"),
         "env_steps": end["env_steps"],
@@ -62,6 +64,8 @@ def runs_markdown(summaries: list[dict]) -> str:
         model = s["model"] if s["pooling"] in (None, "attention") else f"{s['model']}, {pooling}"
         if s["max_std"] is not None:
             model += f", std <= {s['max_std']:g}"
+        if s.get("gamma") not in (None, PPOConfig.gamma):
+            model += f", gamma {s['gamma']:g}"
         its = f"{s['iterations']:,}" + (f" / {s['planned_iterations']:,}" if s["planned_iterations"] else "")
         full = "never" if s["full_levels_at_env_steps"] is None else f"{s['full_levels_at_env_steps'] / 1e6:.1f}M"
         lines.append(f"| {s['run']} | {model} | {its} | {s['env_steps'] / 1e6:.2f}M | {s['wall_s'] / 60:.0f} min | "

@@ -3,15 +3,18 @@
 Everything is measured in one process, one after the other: the sim alone with random
 actions, a plain matmul at the networks' precision (the "peak"), then a few full rsl-rl
 iterations with each phase timed, then one more iteration under FlopCounterMode to count
-the networks' FLOPs (matmuls only, as is usual).
+the networks' FLOPs (matmuls only, as is usual) while MatmulRecorder notes every matmul's
+shapes, and last each of those matmuls timed alone: the time the networks would take if
+nothing but their matmuls cost anything, hence the best GFLOP/s their shapes allow.
 """
 
 from __future__ import annotations
 
 import time
-from collections import defaultdict
+from collections import Counter, defaultdict
 
 import torch
+from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils.flop_counter import FlopCounterMode
 
 from nets.config import ModelConfig
@@ -33,6 +36,61 @@ def matmul_peak_gflops(dtype: torch.dtype, device: torch.device, n: int = 2048, 
         _sync(device)
         best = min(best, time.perf_counter() - t)
     return 2 * n ** 3 / best / 1e9
+
+
+_aten = torch.ops.aten
+_MATMULS = {_aten.mm.default: (0, 1), _aten.bmm.default: (0, 1),  # op -> positions of its two factors
+            _aten.addmm.default: (1, 2), _aten.baddbmm.default: (1, 2)}
+
+Operand = tuple[tuple[int, ...], tuple[int, ...]]
+"""A matmul factor as (shape, stride): a transposed view multiplies at another speed."""
+
+
+class MatmulRecorder(TorchDispatchMode):
+    """Counts every mm / addmm / bmm / baddbmm that runs inside it, by its factors' shapes,
+    strides and dtype: ``calls[(a, b, dtype)] = n``, with ``a`` and ``b`` Operands."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: Counter = Counter()
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        if func in _MATMULS:
+            i, j = _MATMULS[func]
+            a, b = args[i], args[j]
+            self.calls[((tuple(a.shape), tuple(a.stride())), (tuple(b.shape), tuple(b.stride())), a.dtype)] += 1
+        return func(*args, **(kwargs or {}))
+
+
+def matmul_flops(a: Operand, b: Operand) -> int:
+    """FLOPs of one (batched) product of factors shaped (..., m, k) and (..., k, n)."""
+    (sa, _), (sb, _) = a, b
+    batch = sa[0] if len(sa) == 3 else 1
+    return 2 * batch * sa[-2] * sa[-1] * sb[-1]
+
+
+def _factor(op: Operand, dtype: torch.dtype, device: torch.device) -> torch.Tensor:
+    shape, stride = op
+    if 0 in stride:  # a broadcast (expanded) factor: time it as a dense one
+        return torch.randn(shape, device=device).to(dtype)
+    return torch.empty_strided(shape, stride, dtype=dtype, device=device).normal_()
+
+
+def matmuls_alone_s(calls: Counter, device: torch.device, reps: int = 5) -> float:
+    """Seconds the recorded matmuls take run one by one on fresh operands of the same shapes,
+    strides and dtype (each the best of ``reps``), summed over their counts."""
+    total = 0.0
+    for (a, b, dtype), n in calls.items():
+        x, y = _factor(a, dtype, device), _factor(b, dtype, device)
+        best = float("inf")
+        for _ in range(reps):
+            _sync(device)
+            t = time.perf_counter()
+            torch.matmul(x, y)
+            _sync(device)
+            best = min(best, time.perf_counter() - t)
+        total += n * best
+    return total
 
 
 def _sync(device: torch.device) -> None:
@@ -99,13 +157,17 @@ def bench_train(sim: SimConfig, worlds: int, model: ModelConfig, ppo: PPOConfig,
     split = {k: v / iterations for k, v in timers.s.items()}
     per_it = total / iterations
 
-    # 4. one more iteration to count the networks' FLOPs
+    # 4. one more iteration to count the networks' FLOPs and note their matmuls
     alg.actor, alg.critic = alg._raw_actor, alg._raw_critic  # count in eager mode (same FLOPs, compiled or not)
-    with FlopCounterMode(display=False) as counter:
+    with FlopCounterMode(display=False) as counter, MatmulRecorder() as recorder:
         runner.learn(1)
     flops = counter.get_total_flops()
     network_s = split.get("policy", 0) + split.get("update", 0) + split.get("returns", 0)
     model_gflops = flops / network_s / 1e9 if network_s else float("nan")
+
+    # 5. the same matmuls alone: the best the networks could do with these shapes
+    matmul_s = matmuls_alone_s(recorder.calls, dev)
+    matmul_flops_total = sum(n * matmul_flops(a, b) for (a, b, _), n in recorder.calls.items())
     params = sum(p.numel() for p in alg.actor.parameters()) + sum(p.numel() for p in alg.critic.parameters())
     other = per_it - sum(split.values())
     return {
@@ -123,4 +185,7 @@ def bench_train(sim: SimConfig, worlds: int, model: ModelConfig, ppo: PPOConfig,
         "model_gflops_per_s": model_gflops,
         "peak_gflops_per_s": peak,
         "fraction_of_peak": model_gflops / peak,
+        "matmuls_alone_s": matmul_s,
+        "matmul_ceiling_gflops_per_s": matmul_flops_total / matmul_s / 1e9,
+        "matmul_share_of_network": matmul_s / network_s if network_s else float("nan"),
     }

@@ -41,8 +41,9 @@ def main() -> None:
              f"{a.worlds} worlds x 5 ants, default world and PPO settings (T = 32, 4 epochs x 4 minibatches).",
              "",
              "| model | params | sim alone env-steps/s | training env-steps/s | sim | policy | update | other "
-             "| MFLOP / env-step | GFLOP/s | matmul peak | non-network share |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| MFLOP / env-step | GFLOP/s | matmul peak | matmuls alone: GFLOP/s | matmuls' share "
+             "| non-network share |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for label, flags in ROWS:
         r = bench(a.worlds, a.iterations, flags)
         s, it = r["split_s"], r["iteration_s"]
@@ -51,7 +52,8 @@ def main() -> None:
             f"| {label} | {r['parameters']:,} | {r['env_steps_per_s']:,.0f} | {r['train_env_steps_per_s']:,.0f} "
             f"| {s['sim'] / it:.0%} | {s['policy'] / it:.0%} | {s['update'] / it:.0%} | {other / it:.0%} "
             f"| {r['model_flops_per_env_step'] / 1e6:.2f} | {r['model_gflops_per_s']:.0f} "
-            f"| {r['peak_gflops_per_s']:.0f} | {r['non_network_share']:.0%} |")
+            f"| {r['peak_gflops_per_s']:.0f} | {r['matmul_ceiling_gflops_per_s']:.0f} "
+            f"| {r['matmul_share_of_network']:.0%} | {r['non_network_share']:.0%} |")
         print(lines[-1], flush=True)
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     with open(a.out, "w") as f:

@@ -1,6 +1,8 @@
 """The models: what PPO relies on (masks, log-probs, shapes) and the symmetries HIVE claims."""
 
+import importlib.util
 import math
+from pathlib import Path
 
 import pytest
 import torch
@@ -48,6 +50,23 @@ def test_attention_pool_equals_torch_multihead_attention():
     torch.testing.assert_close(got, want[:, 0], atol=1e-5, rtol=1e-5)
     torch.testing.assert_close(weights, want_w[:, 0], atol=1e-6, rtol=1e-5)  # averaged over heads, like torch
     assert torch.all(weights[~mask] == 0)
+
+
+def test_the_speed_baselines_first_attention_form_equals_the_current_one():
+    """scripts/bench_attention.py times the first version against the current one: the
+    comparison holds only if both compute the same function (no active ant included)."""
+    path = Path(__file__).resolve().parents[1] / "scripts" / "bench_attention.py"
+    spec = importlib.util.spec_from_file_location("bench_attention", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    torch.manual_seed(1)
+    pool = AttentionPool(16, 4)
+    msgs, mask = torch.randn(5, 6, 16), torch.rand(5, 6) > 0.5
+    mask[0] = False
+    got, got_w = pool(msgs, mask)
+    want, want_w = bench.values_after_sum(pool, msgs, mask)
+    torch.testing.assert_close(got, want, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(got_w, want_w)
 
 
 def rollout(model, seq):

@@ -8,12 +8,12 @@ import hive
 from eval.runs import runs_markdown, summarize_run
 
 
-def make_run(root, name, rows, iterations=10, pooling="attention", max_std=None):
+def make_run(root, name, rows, iterations=10, pooling="attention", max_std=None, gamma=0.99):
     run = root / name
     run.mkdir()
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (run / "config.json").write_text(json.dumps({"model": {"model": "hive", "pooling": pooling, "max_std": max_std},
-                                                 "iterations": iterations}))
+                                                 "ppo": {"gamma": gamma}, "iterations": iterations}))
     (run / "command.txt").write_text("python hive.py train --run x\npython hive.py train --run x --resume\n")
     return run
 
@@ -41,6 +41,8 @@ def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
     assert "| stuck | hive, mean pooling, std <= 1 | 1 / 10 |" in capsys.readouterr().out
     assert json.loads((tmp_path / "runs.json").read_text())[0]["full_levels_at_env_steps"] is None
     make_run(tmp_path, "alone", [row(0, 0.3, 3, 0.0, 1.0)], pooling="none")
+    make_run(tmp_path, "far", [row(0, 0.3, 3, 0.0, 1.0)], gamma=0.998)  # only a discount off the default is shown
+    assert "| far | hive, gamma 0.998 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "far")])
     assert "| alone | hive, no pooling | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "alone")])
     assert "never" in (tmp_path / "runs.md").read_text()
     assert hive.main(["runs", "--inputs", str(tmp_path / "nope")]) == 2

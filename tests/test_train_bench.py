@@ -1,0 +1,56 @@
+"""`hive.py bench --train`'s accounting: the matmul recorder against FlopCounterMode and
+hand-counted shapes, and one tiny benchmark's invariants (no timing is asserted)."""
+
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from nets.config import ModelConfig
+from ppo.bench import MatmulRecorder, _factor, bench_train, matmul_flops
+from ppo.config import PPOConfig
+from sim.config import SimConfig
+
+
+def test_recorder_sees_a_linear_layers_three_matmuls_as_the_flop_counter_counts_them():
+    torch.manual_seed(0)
+    layer = torch.nn.Linear(7, 5)
+    x = torch.randn(3, 7, requires_grad=True)
+    with FlopCounterMode(display=False) as counter, MatmulRecorder() as rec:
+        layer(x).square().sum().backward()
+    # forward (3x7)(7x5); backward: grad of x (3x5)(5x7), grad of the weight (5x3)(3x7)
+    mkn = sorted((a[0][-2], a[0][-1], b[0][-1]) for a, b, _ in rec.calls)
+    assert mkn == [(3, 5, 7), (3, 7, 5), (5, 3, 7)]
+    assert all(n == 1 for n in rec.calls.values())
+    total = sum(n * matmul_flops(a, b) for (a, b, _), n in rec.calls.items())
+    assert total == 3 * 2 * 3 * 7 * 5 == counter.get_total_flops()
+    # the weight's gradient multiplies a transposed view of the output gradient
+    (grad_out_t,) = [a for a, b, _ in rec.calls if a[0] == (5, 3)]
+    assert grad_out_t[1] == (1, 5)
+
+
+def test_recorder_counts_batched_matmuls_and_repeats():
+    a, b = torch.randn(4, 2, 3), torch.randn(4, 3, 6)
+    with MatmulRecorder() as rec:
+        for _ in range(3):
+            torch.bmm(a, b)
+    ((key, n),) = rec.calls.items()
+    assert n == 3 and key[0] == ((4, 2, 3), (6, 3, 1)) and key[2] == torch.float32
+    assert matmul_flops(key[0], key[1]) == 2 * 4 * 2 * 3 * 6
+
+
+def test_a_rebuilt_factor_has_the_recorded_shape_stride_and_dtype():
+    t = _factor(((5, 3), (1, 5)), torch.bfloat16, torch.device("cpu"))
+    assert t.shape == (5, 3) and t.stride() == (1, 5) and t.dtype == torch.bfloat16
+    e = _factor(((4, 2), (0, 1)), torch.float32, torch.device("cpu"))  # a broadcast factor becomes dense
+    assert e.shape == (4, 2) and e.is_contiguous()
+
+
+def test_a_tiny_training_benchmark_accounts_for_its_iteration():
+    r = bench_train(SimConfig(num_ants=3), worlds=4, model=ModelConfig(width=16, heads=2),
+                    ppo=PPOConfig(steps_per_env=4, epochs=1, minibatches=2), iterations=1, compile=False, sim_steps=2)
+    s = r["split_s"]
+    assert r["iteration_s"] > 0 and min(s[k] for k in ("sim", "policy", "update", "returns", "storage")) > 0
+    assert abs(sum(s.values()) - r["iteration_s"]) < 1e-9  # "other" is what the named phases leave
+    network_s = s["policy"] + s["update"] + s["returns"]
+    assert abs(r["matmul_share_of_network"] * network_s - r["matmuls_alone_s"]) < 1e-9
+    assert r["matmuls_alone_s"] > 0 and r["matmul_ceiling_gflops_per_s"] > 0
+    assert abs(r["train_env_steps_per_s"] * r["iteration_s"] - 4 * 4) < 1e-9
