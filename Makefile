@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 .PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-lstm \
-	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma ablate-pooling save-run publish table team-size plots render demo clean
+	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -51,7 +51,8 @@ train: $(STAMP)
 # logs/<run>/latest.pt, or on a fresh clone from the copy `make save-run RUN=<run>` committed
 # under results/runs/<run>/.
 ITERS ?= 2000
-RUN_FLAGS = --ants 5 --worlds 512 --iterations $(ITERS) --width 64 --bf16 --seed 1 --curriculum.start 0.3
+SEED ?= 1
+RUN_FLAGS = --ants 5 --worlds 512 --iterations $(ITERS) --width 64 --bf16 --seed $(SEED) --curriculum.start 0.3
 define train_run
 	@if [ ! -f logs/$(1)/latest.pt ] && [ -f results/runs/$(1)/latest.pt ]; then \
 		mkdir -p logs/$(1) && cp results/runs/$(1)/latest.pt results/runs/$(1)/metrics.jsonl logs/$(1)/ && \
@@ -92,6 +93,12 @@ ablate-pooling: $(STAMP)
 	$(call train_run,pool-mean,--model hive --pooling mean)
 	$(call train_run,pool-none,--model hive --pooling none)
 	$(call train_run,pool-max,--model hive --pooling max)
+
+# A second seed of the max-pooling run (the best at 8 ants): is it the pooling or the run?
+ablate-pooling-seed2: ITERS = 1453
+ablate-pooling-seed2: SEED = 2
+ablate-pooling-seed2: $(STAMP)
+	$(call train_run,pool-max-seed2,--model hive --pooling max)
 
 # Copy a run's checkpoint and metrics into results/runs/RUN/ (to commit, so a fresh clone
 # continues it); `publish` also ships it as results/checkpoints/RUN.pt (what `make table` reads),
