@@ -55,11 +55,17 @@ class MatmulRecorder(TorchDispatchMode):
         self.calls: Counter = Counter()
 
     def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        kwargs = kwargs or {}
         if func in _MATMULS:
             i, j = _MATMULS[func]
             a, b = args[i], args[j]
             self.calls[((tuple(a.shape), tuple(a.stride())), (tuple(b.shape), tuple(b.stride())), a.dtype)] += 1
-        return func(*args, **(kwargs or {}))
+        else:  # composite ops (aten.linear, aten.matmul in inference mode): record what they run
+            with self:
+                out = func.decompose(*args, **kwargs)
+            if out is not NotImplemented:
+                return out
+        return func(*args, **kwargs)
 
 
 def matmul_flops(a: Operand, b: Operand) -> int:
@@ -185,6 +191,7 @@ def bench_train(sim: SimConfig, worlds: int, model: ModelConfig, ppo: PPOConfig,
         "model_gflops_per_s": model_gflops,
         "peak_gflops_per_s": peak,
         "fraction_of_peak": model_gflops / peak,
+        "matmul_flops_per_env_step": matmul_flops_total / (B * T),
         "matmuls_alone_s": matmul_s,
         "matmul_ceiling_gflops_per_s": matmul_flops_total / matmul_s / 1e9,
         "matmul_share_of_network": matmul_s / network_s if network_s else float("nan"),

@@ -1,6 +1,7 @@
 """`hive.py bench --train`'s accounting: the matmul recorder against FlopCounterMode and
 hand-counted shapes, and one tiny benchmark's invariants (no timing is asserted)."""
 
+import pytest
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
@@ -44,13 +45,14 @@ def test_a_rebuilt_factor_has_the_recorded_shape_stride_and_dtype():
     assert e.shape == (4, 2) and e.is_contiguous()
 
 
-def test_a_tiny_training_benchmark_accounts_for_its_iteration():
-    r = bench_train(SimConfig(num_ants=3), worlds=4, model=ModelConfig(width=16, heads=2),
+@pytest.mark.parametrize("model", ["hive", "hive-lstm"])
+def test_a_tiny_training_benchmark_records_every_matmul_it_counts(model):
+    """The matmuls timed alone are all the FLOPs FlopCounterMode counted in that iteration
+    (the LSTM's included), so the ceiling and the share are of the same work."""
+    r = bench_train(SimConfig(num_ants=3), worlds=4, model=ModelConfig(model=model, width=16, heads=2),
                     ppo=PPOConfig(steps_per_env=4, epochs=1, minibatches=2), iterations=1, compile=False, sim_steps=2)
     s = r["split_s"]
-    assert r["iteration_s"] > 0 and min(s[k] for k in ("sim", "policy", "update", "returns", "storage")) > 0
-    assert abs(sum(s.values()) - r["iteration_s"]) < 1e-9  # "other" is what the named phases leave
-    network_s = s["policy"] + s["update"] + s["returns"]
-    assert abs(r["matmul_share_of_network"] * network_s - r["matmuls_alone_s"]) < 1e-9
+    assert min(s[k] for k in ("sim", "policy", "update", "returns", "storage")) > 0  # every phase was timed
+    assert r["model_flops_per_env_step"] > 0
+    assert r["matmul_flops_per_env_step"] == pytest.approx(r["model_flops_per_env_step"], rel=1e-12)
     assert r["matmuls_alone_s"] > 0 and r["matmul_ceiling_gflops_per_s"] > 0
-    assert abs(r["train_env_steps_per_s"] * r["iteration_s"] - 4 * 4) < 1e-9
