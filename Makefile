@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 .PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-lstm \
-	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
+	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -52,7 +52,8 @@ train: $(STAMP)
 # under results/runs/<run>/.
 ITERS ?= 2000
 SEED ?= 1
-RUN_FLAGS = --ants 5 --worlds 512 --iterations $(ITERS) --width 64 --bf16 --seed $(SEED) --curriculum.start 0.3
+WORLDS ?= 512
+RUN_FLAGS = --ants 5 --worlds $(WORLDS) --iterations $(ITERS) --width 64 --bf16 --seed $(SEED) --curriculum.start 0.3
 define train_run
 	@if [ ! -f logs/$(1)/latest.pt ] && [ -f results/runs/$(1)/latest.pt ]; then \
 		mkdir -p logs/$(1) && cp results/runs/$(1)/latest.pt results/runs/$(1)/metrics.jsonl logs/$(1)/ && \
@@ -85,6 +86,14 @@ train-hive-lstm-maxstd: $(STAMP)
 train-hive-gamma: ITERS = 1453
 train-hive-gamma: $(STAMP)
 	$(call train_run,hive-gamma,--model hive --ppo.gamma 0.998)
+
+# A fourth round: the non-recurrent model with 4x the worlds and half the rollout per
+# iteration (2048 x 16 = 2x the samples per update, minibatches of the same 4096 samples),
+# at train-hive's budget: 727 iterations x 32,768 = 23.8M env-steps (README, "Why it falls short").
+train-hive-batch: ITERS = 727
+train-hive-batch: WORLDS = 2048
+train-hive-batch: $(STAMP)
+	$(call train_run,hive-batch,--model hive --ppo.steps-per-env 16 --ppo.minibatches 8)
 
 # The pooling ablation: the non-recurrent model with mean, no and max pooling (attention is
 # train-hive), at train-hive's budget: 1,453 iterations (23.8M env-steps), where that run stopped.

@@ -37,6 +37,8 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "pooling": model.get("pooling"),
         "max_std": model.get("max_std"),
         "gamma": cfg.get("ppo", {}).get("gamma"),
+        "worlds": cfg.get("worlds"),
+        "steps_per_env": cfg.get("ppo", {}).get("steps_per_env"),
         "iterations": end["iteration"] + 1,
         "planned_iterations": cfg.get("iterations"),
         "env_steps": end["env_steps"],
@@ -56,9 +58,9 @@ def runs_markdown(summaries: list[dict]) -> str:
     def num(x, fmt):
         return "-" if x is None else format(x, fmt)
 
-    lines = ["| run | model | iterations | env-steps | wall time | env-steps/s | paper's levels from | "
+    lines = ["| run | model | worlds x steps | iterations | env-steps | wall time | env-steps/s | paper's levels from | "
              "training success (last its) | policy std |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
         pooling = "no pooling" if s["pooling"] == "none" else f"{s['pooling']} pooling"
         model = s["model"] if s["pooling"] in (None, "attention") else f"{s['model']}, {pooling}"
@@ -68,7 +70,8 @@ def runs_markdown(summaries: list[dict]) -> str:
             model += f", gamma {s['gamma']:g}"
         its = f"{s['iterations']:,}" + (f" / {s['planned_iterations']:,}" if s["planned_iterations"] else "")
         full = "never" if s["full_levels_at_env_steps"] is None else f"{s['full_levels_at_env_steps'] / 1e6:.1f}M"
-        lines.append(f"| {s['run']} | {model} | {its} | {s['env_steps'] / 1e6:.2f}M | {s['wall_s'] / 60:.0f} min | "
+        batch = "-" if s.get("worlds") is None else f"{s['worlds']} x {s['steps_per_env']}"
+        lines.append(f"| {s['run']} | {model} | {batch} | {its} | {s['env_steps'] / 1e6:.2f}M | {s['wall_s'] / 60:.0f} min | "
                      f"{num(s['env_steps_per_s'], ',.0f')} | {full} | {num(s['last_success_rate'], '.2f')} "
                      f"({s['last_iterations']}) | {num(s['last_policy_std'], '.1f')} |")
     return "\n".join(lines) + "\n"

@@ -109,11 +109,12 @@ class SimConfig:
     contact_friction: float = 0.5
     """Coulomb friction coefficient between bodies (original: 0.5)."""
     contact_pairs: int = 6
-    """Broad phase, ours: polygon pairs per world given to the polygon-polygon contact test
-    each substep, those whose bounding boxes overlap deepest (of the candidates: every pair
-    with a dynamic body, 33 in the default world; more than that means all of them). Exact
-    while no more pairs overlap (with the shipped policy never more than 5, README "Layout
-    and speed"); beyond it the shallowest overlaps wait for a later substep."""
+    """Broad phase, ours: polygon pairs per world given to the polygon-polygon contact test,
+    chosen once per env step as those whose bounding boxes are nearest (deepest overlap
+    first) among the candidates (every pair with a dynamic body, 33 in the default world;
+    more than that means all of them). Exact while every pair that touches during a step is
+    among them (with the shipped policy never more than 5 overlap at once, README "Layout
+    and speed"); beyond it the shallowest overlaps wait for a later step."""
     gravity: float = 9.8
     """Gravity, which with ground_friction sets the ground friction force mu * m * g."""
 

@@ -14,7 +14,7 @@ import torch
 from torch import Tensor
 
 from sim.config import SimConfig
-from sim.physics import Geometry
+from sim.physics import Geometry, boxes_only
 from sim.state import State
 
 # Hit classes, as the original: none, cube, border, barrier, ant, MacGuffin.
@@ -29,11 +29,6 @@ def ray_directions(cfg: SimConfig, ant_dir: Tensor) -> tuple[Tensor, Tensor]:
     cr, sr = torch.cos(a)[None, :, None], torch.sin(a)[None, :, None]  # (1, R, 1), constants
     hc, hs = ant_dir[0][:, None], ant_dir[1][:, None]  # (A, 1, B)
     return cr * hc - sr * hs, sr * hc + cr * hs
-
-
-def boxes_only(cfg: SimConfig) -> bool:
-    """Whether every polygon slot is a box (4 vertices, opposite edges parallel): the default."""
-    return cfg.num_vertices == 4 and cfg.cube_sides == 4
 
 
 def _edge_planes(normal: Tensor, offset: Tensor, px: Tensor, py: Tensor, ux: Tensor, uy: Tensor):
@@ -63,17 +58,19 @@ def _edge_planes(normal: Tensor, offset: Tensor, px: Tensor, py: Tensor, ux: Ten
 
 def _box_slabs(normal: Tensor, offset: Tensor, px: Tensor, py: Tensor, ux: Tensor, uy: Tensor):
     """`_edge_planes` for a box: edges v and v + 2 bound one slab {-o_{v+2} <= n_v . x <= o_v},
-    which the ray crosses between the parameters of its two faces, in either order. One
-    division per slab instead of one per edge."""
+    which the ray crosses between the parameters of its two faces: it enters through face
+    v + 2 where n_v . u > 0, through face v otherwise. One division per slab instead of one
+    per edge, and each per-ray product is used once (the compiled loop keeps it in a register;
+    min and max of the two products made inductor store both for every ray and slot)."""
     enter = leave = None
     for v in range(2):
         n_x, n_y = normal[0, v], normal[1, v]  # (B,)
         q = n_x * px + n_y * py  # (A, 1, B)
         den = n_x * ux + n_y * uy  # (A, R, B)
         inv = 1.0 / torch.where(den == 0, 1e-30, den)  # parallel: +-huge, an empty or full interval
-        t1 = (offset[v] - q) * inv
-        t2 = (-offset[v + 2] - q) * inv
-        lo, hi = torch.minimum(t1, t2), torch.maximum(t1, t2)
+        near, far = -offset[v + 2] - q, offset[v] - q  # (A, 1, B), face v + 2's and face v's
+        ahead = inv > 0
+        lo, hi = torch.where(ahead, near, far) * inv, torch.where(ahead, far, near) * inv
         enter = lo if enter is None else torch.maximum(enter, lo)
         leave = hi if leave is None else torch.minimum(leave, hi)
     return enter, leave

@@ -15,9 +15,13 @@ the contact point as offsets r_i, r_j from the two centres:
   poly-poly    each vertex of i inside j       (2, P, V, B): P pairs, both ways
   poly-border  each vertex beyond a wall       (2, 1 + N, V, B): x and y walls, dynamic bodies
   ant-border   a clamp of the centre to the arena.
-Polygon pairs go through a broad phase: of the candidate pairs (at least one body dynamic),
-the `cfg.contact_pairs` whose axis-aligned bounding boxes overlap deepest are tested, by
-per-world gathers, and their corrections go back to the bodies through equality masks.
+Polygon pairs go through a broad phase, once per env step: of the candidate pairs (at least
+one body dynamic), the `cfg.contact_pairs` whose axis-aligned bounding boxes are nearest
+(deepest overlap first) are tested in every substep, by per-world gathers, and their
+corrections go back to the bodies through equality masks. Where every polygon is a box (the
+default), the contact tests work in each box's frame from its centre, rotation and half
+extents (fewer numbers to gather than world-frame vertices and planes); the general path
+serves any convex polygons, and tests check that the two agree.
 The vertex contacts of one pair of bodies share the pair's correction (they are averaged),
 so a box lying flat on another is not pushed out twice; contacts of different pairs add.
 Ants are discs whose normals pass through their centre: contacts never turn an ant.
@@ -130,9 +134,20 @@ class Contacts(NamedTuple):
         return {k: c for k, c in zip(self._fields[:4], self[:4]) if c is not None}
 
 
-def find_contacts(cfg: SimConfig, st: State, g: Geometry) -> Contacts:
-    """All contacts at the current positions, by kind (see the module docstring)."""
-    pp, pair_i = _poly_poly(cfg, st, g)
+class Pairs(NamedTuple):
+    """The polygon pairs the broad phase gives to the contact test (`select_pairs`)."""
+
+    slots: Tensor  # (2, P, B) int64: slots i and j of each pair
+    live: Tensor  # (P, B) bool: both slots exist in this world's level
+
+
+def find_contacts(cfg: SimConfig, st: State, g: Geometry, pairs: Pairs | None = None) -> Contacts:
+    """All contacts at the current positions, by kind (see the module docstring).
+
+    Args:
+        pairs: the polygon pairs to test; None: `select_pairs` at these positions.
+    """
+    pp, pair_i = _poly_poly(cfg, st, g, select_pairs(cfg, st, g) if pairs is None else pairs)
     return Contacts(_ant_ant(cfg, st), _ant_poly(cfg, st, g), pp, _poly_border(cfg, st, g), pair_i)
 
 
@@ -161,9 +176,52 @@ def _unit(x: Tensor, y: Tensor) -> tuple[Tensor, Tensor]:
 # blew inductor's compile time up, and a reduction over the short V axis ran 3x slower.
 
 
-def _ant_poly(cfg: SimConfig, st: State, g: Geometry) -> Contact:
+def _ant_poly(cfg: SimConfig, st: State, g: Geometry, boxes: bool | None = None) -> Contact:
+    """Disc-polygon contacts (A, K, B): the ant's centre against the polygon's nearest
+    feature. Args: boxes as `_poly_poly` (the box path works in each box's frame)."""
     lv = st.level
     px, py = st.ant_pos[0][:, None], st.ant_pos[1][:, None]  # (A, 1, B)
+    cx, cy = st.poly_pos[0][None], st.poly_pos[1][None]  # (1, K, B)
+    if boxes_only(cfg) if boxes is None else boxes:
+        nx, ny, s, qx, qy = _disc_box(st, px, py, cx, cy)
+    else:
+        nx, ny, s, qx, qy = _disc_polygon(g, px, py)
+    mask = st.ant_active[:, None] & lv.poly_active[None]
+    zero = torch.zeros((), device=px.device)
+    return _contact(cfg.ant_radius - s, nx, ny, zero, zero, qx - cx, qy - cy, 1.0 / cfg.ant_mass, zero,
+                    lv.poly_inv_mass[None], lv.poly_inv_inertia[None], 1.0, mask)
+
+
+def _disc_box(st: State, px: Tensor, py: Tensor, cx: Tensor, cy: Tensor):
+    """`_disc_polygon` for boxes, in each box's frame: the nearest point is the centre clamped
+    to the box; inside, the face nearest the centre (ties: the first in box_vertices' order of
+    edges, facing -y, +x, +y, -x of the body, as the general search)."""
+    c, s = st.poly_rot[0][None], st.poly_rot[1][None]  # (1, K, B)
+    hx, hy = st.level.poly_local[0, :, 2][None], st.level.poly_local[1, :, 2][None]  # (+w, +h) at vertex 2
+    dx, dy = px - cx, py - cy  # (A, K, B)
+    lx, ly = c * dx + s * dy, c * dy - s * dx  # the centre in the box's frame
+    ox, oy = lx - lx.clamp(-hx, hx), ly - ly.clamp(-hy, hy)  # from the nearest point, box frame
+    dist = torch.sqrt(ox * ox + oy * oy)
+    ux, uy = _unit(ox, oy)
+    face = [(-ly - hy, s, -c), (lx - hx, c, s), (ly - hy, -s, c), (-lx - hx, -c, -s)]  # (separation, normal)
+    smax, fx, fy = face[0][0], face[0][1].expand_as(lx), face[0][2].expand_as(lx)
+    for sep, n_x, n_y in face[1:]:
+        outer = sep > smax
+        smax, fx, fy = torch.maximum(sep, smax), torch.where(outer, n_x, fx), torch.where(outer, n_y, fy)
+    inside = smax < 0
+    nx = torch.where(inside, fx, c * ux - s * uy)
+    ny = torch.where(inside, fy, s * ux + c * uy)
+    sd = torch.where(inside, smax, dist)  # signed distance centre -> box
+    return nx, ny, sd, px - sd * nx, py - sd * ny
+
+
+def _disc_polygon(g: Geometry, px: Tensor, py: Tensor):
+    """The nearest feature of every polygon to every ant's centre (A, 1, B).
+
+    Returns:
+        normal (nx, ny) from the polygon to the centre, the signed distance of the centre
+        (< 0 inside), and the contact point on the polygon's surface; (A, K, B) each.
+    """
     ax, ay = g.verts[0][None], g.verts[1][None]  # (1, K, V, B)
     nwx, nwy = g.normal[0][None], g.normal[1][None]
     V = ax.shape[2]
@@ -191,11 +249,7 @@ def _ant_poly(cfg: SimConfig, st: State, g: Geometry) -> Contact:
     s = torch.where(inside, smax, dist)  # signed distance centre -> polygon
     qx = torch.where(inside, px - s * nx, qx)  # contact point on the polygon's surface
     qy = torch.where(inside, py - s * ny, qy)
-    cx, cy = st.poly_pos[0][None], st.poly_pos[1][None]  # (1, K, B)
-    mask = st.ant_active[:, None] & lv.poly_active[None]
-    zero = torch.zeros((), device=px.device)
-    return _contact(cfg.ant_radius - s, nx, ny, zero, zero, qx - cx, qy - cy, 1.0 / cfg.ant_mass, zero,
-                    lv.poly_inv_mass[None], lv.poly_inv_inertia[None], 1.0, mask)
+    return nx, ny, s, qx, qy
 
 
 def candidate_pairs(cfg: SimConfig) -> tuple[list[int], list[int]]:
@@ -254,44 +308,115 @@ def pair_separation(cfg: SimConfig, st: State, g: Geometry) -> tuple[Tensor, Ten
     return torch.where(st.level.poly_active[it] & st.level.poly_active[jt], sep, math.inf), it, jt
 
 
-def _poly_poly(cfg: SimConfig, st: State, g: Geometry):
-    """Vertex-in-polygon contacts of the `cfg.contact_pairs` candidate pairs whose bounding
-    boxes overlap deepest (a broad phase: a pair whose boxes do not overlap cannot touch).
+def boxes_only(cfg: SimConfig) -> bool:
+    """Whether every polygon slot is a box (4 vertices, opposite edges parallel): the default."""
+    return cfg.num_vertices == 4 and cfg.cube_sides == 4
 
-    Each selected pair (i, j) is tested both ways, vertices of i inside j (direction 0) and
-    of j inside i (direction 1), so contact fields are (2, P, V, B) and side i of direction 1
-    is body j. Returns (contact, slots of side i (2, P, B)), or two Nones without candidates.
+
+def _box_sides(st: State, a: Tensor):
+    """The selected pairs' bodies as boxes, by per-world gathers of 8 numbers per body
+    (centre, rotation, half extents, inverse mass and inertia) instead of the 28 of a
+    polygon's world-frame vertices, planes and vertex weights.
+
+    Returns:
+        corners: world-frame vertices (2, 2, P, V, B) of each direction's side i, in
+        `geometry.box_vertices`' order; inside: f(qx, qy, e) -> how far points are inside
+        edge e's plane of each direction's side j, with that plane's normal; centres
+        (2, 2, P, 1, B); wi, ii (2, P, 1, B) of side i.
     """
-    I0, J0 = candidate_pairs(cfg)
-    if not I0:  # a static fact of the config, not of the data
-        return None, None
     lv = st.level
+    half = lv.poly_local[:, :, 2]  # (2, K, B): box_vertices puts (+w, +h) at vertex 2
+    fields = torch.stack([*st.poly_pos, *st.poly_rot, *half, lv.poly_inv_mass, lv.poly_inv_inertia])  # (8, K, B)
+    px, py, c, s, hx, hy, wi, ii = take(fields, a, 1)  # (2, P, B) each, side i of each direction
+    sx = torch.tensor([-1.0, 1.0, 1.0, -1.0], device=px.device)[:, None]  # (V, 1) corner signs
+    sy = torch.tensor([-1.0, -1.0, 1.0, 1.0], device=px.device)[:, None]
+    ux, uy = (hx * c)[:, :, None], (hx * s)[:, :, None]  # half extents along the body axes
+    wx, wy = (-hy * s)[:, :, None], (hy * c)[:, :, None]
+    corners = torch.stack([px[:, :, None] + sx * ux + sy * wx, py[:, :, None] + sx * uy + sy * wy])
+    # Side j of a direction is side i of the other: its fields are the flipped ones.
+    pxj, pyj, cj, sj, hxj, hyj = (x.flip(0)[:, :, None] for x in (px, py, c, s, hx, hy))
+    # Edge e's outward normal and how far a point is inside it, from its coordinates in j's frame:
+    # edges of box_vertices' order face -y, +x, +y, -x of the body.
+    normals = ((sj, -cj), (cj, sj), (-sj, cj), (-cj, -sj))
+
+    def inside(qx: Tensor, qy: Tensor, e: int):
+        dx, dy = qx - pxj, qy - pyj
+        lx, ly = cj * dx + sj * dy, cj * dy - sj * dx
+        depth = (hyj + ly, hxj - lx, hyj - ly, hxj + lx)[e]
+        return depth, normals[e][0], normals[e][1]
+
+    centres = torch.stack([px, py])[..., None, :]  # (2, 2, P, 1, B)
+    return corners, inside, centres, wi[:, :, None], ii[:, :, None]
+
+
+def _polygon_sides(st: State, g: Geometry, a: Tensor):
+    """`_box_sides` for any convex polygons: world-frame vertices and planes by per-world gathers."""
+    lv = st.level
+    b = a.flip(0)  # side j
+    corners = take(g.verts, a, 1)  # (2, 2, P, V, B): the vertices of side i
+    nwx, nwy = take(g.normal, b, 1)  # the edge planes of side j
+    off = take(g.offset, b, 0)
+
+    def inside(qx: Tensor, qy: Tensor, e: int):
+        n_x, n_y = nwx[:, :, e, None], nwy[:, :, e, None]  # (2, P, 1, B)
+        return off[:, :, e, None] - (n_x * qx + n_y * qy), n_x, n_y
+
+    centres = take(st.poly_pos, a, 1)[..., None, :]  # (2, 2, P, 1, B)
+    wi, ii = take(lv.poly_inv_mass, a, 0)[:, :, None], take(lv.poly_inv_inertia, a, 0)[:, :, None]  # (2, P, 1, B)
+    return corners, inside, centres, wi, ii, take(lv.poly_vertex_weight, a, 0) > 0
+
+
+def select_pairs(cfg: SimConfig, st: State, g: Geometry) -> Pairs | None:
+    """The broad phase: the `cfg.contact_pairs` candidate pairs whose bounding boxes are
+    nearest (most overlapping first), or None where the config has no candidate pair.
+
+    It runs once per env step, at the step's start, and its pairs serve every substep: the
+    step is exact while every pair that touches during the step ranks among the nearest at
+    its start (a pair whose boxes do not overlap cannot touch; bodies move a fraction of a
+    unit per step).
+    """
+    I0, _ = candidate_pairs(cfg)
+    if not I0:  # a static fact of the config, not of the data
+        return None
     P = min(cfg.contact_pairs, len(I0))
     sep, it, jt = pair_separation(cfg, st, g)
     near, sel = torch.topk(sep, P, dim=0, largest=False, sorted=False)  # (P, B)
-    pi, pj = it[sel], jt[sel]  # (P, B) slots
-    a = torch.stack([pi, pj])  # (2, P, B): side i of each direction
-    b = a.flip(0)  # side j
-    qx, qy = take(g.verts, a, 1)  # (2, P, V, B): the vertices of side i
-    nwx, nwy = take(g.normal, b, 1)  # the edge planes of side j
-    off = take(g.offset, b, 0)
+    return Pairs(torch.stack([it[sel], jt[sel]]), near < math.inf)
+
+
+def _poly_poly(cfg: SimConfig, st: State, g: Geometry, pairs: Pairs | None, boxes: bool | None = None):
+    """Vertex-in-polygon contacts of the broad phase's pairs (`select_pairs`).
+
+    Each pair (i, j) is tested both ways, vertices of i inside j (direction 0) and of j
+    inside i (direction 1), so contact fields are (2, P, V, B) and side i of direction 1 is
+    body j. Returns (contact, slots of side i (2, P, B)), or two Nones without pairs.
+
+    Args:
+        boxes: take the box path (`_box_sides`, True) or the general one (False); None: the
+            box path where every slot is a box. Both give the same contacts up to rounding.
+    """
+    if pairs is None:
+        return None, None
+    a = pairs.slots  # (2, P, B): side i of each direction; side j is a.flip(0)
+    mask = pairs.live[None, :, None]  # (1, P, 1, B); a vertex inside j means the boxes overlap
+    if boxes_only(cfg) if boxes is None else boxes:
+        (qx, qy), inside, ci, wi, ii = _box_sides(st, a)
+    else:
+        (qx, qy), inside, ci, wi, ii, real = _polygon_sides(st, g, a)
+        mask = mask & real
     depth = nx = ny = None
-    for e in range(off.shape[2]):  # edge e of side j
-        n_x, n_y = nwx[:, :, e, None], nwy[:, :, e, None]  # (2, P, 1, B)
-        inside = off[:, :, e, None] - (n_x * qx + n_y * qy)  # (2, P, V, B), > 0 inside the plane
+    for e in range(qx.shape[2]):  # edge e of side j
+        d, n_x, n_y = inside(qx, qy, e)  # (2, P, V, B), > 0 inside the plane
         if e == 0:
-            depth, nx, ny = inside, n_x.expand_as(inside), n_y.expand_as(inside)
+            depth, nx, ny = d, n_x.expand_as(d), n_y.expand_as(d)
             continue
-        shallower = inside < depth
-        depth = torch.where(shallower, inside, depth)  # how far vertex v of side i is inside side j
+        shallower = d < depth
+        depth = torch.where(shallower, d, depth)  # how far vertex v of side i is inside side j
         nx, ny = torch.where(shallower, n_x, nx), torch.where(shallower, n_y, ny)
-    mask = (near <= 0)[None, :, None] & (take(lv.poly_vertex_weight, a, 0) > 0)
+    mask = mask.expand_as(depth)
     touch = (mask & (depth > 0)).float().sum(dim=(0, 2), keepdim=True)  # (1, P, 1, B)
     weight = 1.0 / touch.clamp_min(1.0)  # both directions share a pair
-    # Side j of a direction is side i of the other: gather side i once, flip for side j.
-    ci = take(st.poly_pos, a, 1)[..., None, :]  # (2, 2, P, 1, B)
     cj = ci.flip(1)
-    wi, ii = take(lv.poly_inv_mass, a, 0)[:, :, None], take(lv.poly_inv_inertia, a, 0)[:, :, None]  # (2, P, 1, B)
     contact = _contact(depth, nx, ny, qx - ci[0], qy - ci[1], qx - cj[0], qy - cj[1],
                        wi, ii, wi.flip(0), ii.flip(0), weight, mask)
     return contact, a
@@ -315,14 +440,21 @@ def _poly_border(cfg: SimConfig, st: State, g: Geometry) -> Contact:
                     lv.poly_inv_inertia[:D, None], zero, zero, 1.0 / touch.clamp_min(1.0), mask)
 
 
-def _scatter(value: Tensor, slot: Tensor, K: int) -> Tensor:
-    """Per-body sums of per-contact values: value (2, P, V, B) onto slot (2, P, B) -> (K, B).
+def _scatter_pairs(si: Tensor, sj: Tensor, pair_i: Tensor, K: int, D: int) -> Tensor:
+    """Per-body sums of the polygon pairs' corrections: side i (si) and side j (sj), each
+    (2, P, V, B), onto the bodies of pair_i (2, P, B) -> (K, B).
 
-    Equality masks and a sum rather than scatter_add: pointwise work the compiler fuses.
+    Body pair_i[0] is side i of direction 0 and side j of direction 1, body pair_i[1] the
+    other way round, so the two directions add before the bodies are looked up. Only the
+    D dynamic slots can move (a static body's inverse mass and inertia are 0, so are its
+    corrections). Equality masks and a sum rather than scatter_add: pointwise work the
+    compiler fuses.
     """
-    value = value.sum(dim=2)  # (2, P, B)
-    k = torch.arange(K, device=value.device)[:, None, None, None]
-    return torch.where(slot[None] == k, value[None], 0.0).sum(dim=(1, 2))
+    si, sj = si.sum(dim=2), sj.sum(dim=2)  # (2, P, B)
+    first, second = si[0] + sj[1], sj[0] + si[1]  # (P, B), onto pair_i[0] and pair_i[1]
+    k = torch.arange(D, device=si.device)[:, None, None]
+    out = torch.where(pair_i[0][None] == k, first[None], 0.0).sum(1) + torch.where(pair_i[1][None] == k, second[None], 0.0).sum(1)
+    return out if D == K else torch.cat([out, out.new_zeros(K - D, out.shape[-1])])
 
 
 class Deltas(NamedTuple):
@@ -352,16 +484,19 @@ def sum_deltas(cs: Contacts, sides: dict[str, tuple]) -> Deltas:
     poly = [pa.sum(0) + border(pb) for pa, pb in ((pax, pbx), (pay, pby), (pat, pbt))]
     if cs.poly_poly is not None:
         si, sj = sides["poly_poly"]
-        poly = [p + _scatter(a, cs.pair_i, K) + _scatter(b, cs.pair_i.flip(0), K) for p, a, b in zip(poly, si, sj)]
+        poly = [p + _scatter_pairs(a, b, cs.pair_i, K, D) for p, a, b in zip(poly, si, sj)]
     return Deltas(aax.sum(1) + apx.sum(1), aay.sum(1) + apy.sum(1), *poly)
 
 
-def substep(cfg: SimConfig, st: State, force: Tensor, torque: Tensor, iterations: int = SOLVER_ITERATIONS) -> State:
+def substep(cfg: SimConfig, st: State, force: Tensor, torque: Tensor, iterations: int = SOLVER_ITERATIONS,
+            pairs: Pairs | None = None) -> State:
     """One physics substep.
 
     Args:
         force: drive force on each ant, world frame. Shape: (2, A, B).
         torque: drive torque on each ant. Shape: (A, B).
+        pairs: the env step's broad phase (`select_pairs`); None: the config has no
+            candidate polygon pair.
     """
     h = cfg.dt / cfg.substeps
     lv = st.level
@@ -381,7 +516,7 @@ def substep(cfg: SimConfig, st: State, force: Tensor, torque: Tensor, iterations
     cs = None
     for _ in range(iterations):  # a fixed count of Jacobi iterations
         cur = st.replace(ant_pos=ant_pos, poly_pos=poly_pos, poly_rot=geometry.rotate(rot0, poly_turn))
-        cs = find_contacts(cfg, cur, polygon_geometry(cur))
+        cs = find_contacts(cfg, cur, polygon_geometry(cur), pairs)
         d = sum_deltas(cs, {k: _position_deltas(c) for k, c in cs.by_kind().items()})
         ant_pos = (ant_pos + torch.stack([d.ant_x, d.ant_y])).clamp(-L, L)
         poly_pos = poly_pos + torch.stack([d.poly_x, d.poly_y])
@@ -466,8 +601,9 @@ def physics_step(cfg: SimConfig, st: State, action: Tensor, iterations: int = SO
     """One env step of physics: `cfg.substeps` substeps, then the ants' velocities are zeroed
     (if `cfg.zero_ant_velocity`, as the original)."""
     force, torque = drive(cfg, st, action)
+    pairs = select_pairs(cfg, st, polygon_geometry(st))
     for _ in range(cfg.substeps):
-        st = substep(cfg, st, force, torque, iterations)
+        st = substep(cfg, st, force, torque, iterations, pairs)
     return end_of_step(cfg, st)
 
 

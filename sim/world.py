@@ -77,14 +77,17 @@ def where_state(mask: Tensor, a: State, b: State) -> State:
 
 # Flat-tensor wrappers: torch.compile sees lists of tensors in and out, nothing else.
 def _flat_begin(cfg: SimConfig, flat: list[Tensor], action: Tensor):
+    """The drive forces and the step's broad phase: (force, torque, *pairs), pairs empty
+    where the config has no candidate polygon pair."""
     st, _ = unflatten(State, flat)
     force, torque = physics.drive(cfg, st, clean_action(action))
-    return force, torque
+    pairs = physics.select_pairs(cfg, st, physics.polygon_geometry(st))
+    return (force, torque) + (() if pairs is None else tuple(pairs))
 
 
-def _flat_substep(cfg: SimConfig, iterations: int, flat: list[Tensor], force: Tensor, torque: Tensor):
+def _flat_substep(cfg: SimConfig, iterations: int, flat: list[Tensor], force: Tensor, torque: Tensor, *pairs: Tensor):
     st, _ = unflatten(State, flat)
-    return flatten(physics.substep(cfg, st, force, torque, iterations))
+    return flatten(physics.substep(cfg, st, force, torque, iterations, physics.Pairs(*pairs) if pairs else None))
 
 
 def _flat_finish(cfg: SimConfig, flat: list[Tensor]):
@@ -172,7 +175,9 @@ class Sim:
         if tuple(action.shape) != (B, A, 3):
             raise ValueError(f"action has shape {tuple(action.shape)}; expected (worlds, ants, 3) = ({B}, {A}, 3).")
         flat = flatten(self.state)
-        act = action.to(self.device, torch.float32).permute(2, 1, 0)  # (3, A, B)
+        # Worlds-last and contiguous: the compiled pieces read a strided view through transposes
+        # (the step's pieces 3-5% slower at 4096 worlds, one-off A/B).
+        act = action.to(self.device, torch.float32).permute(2, 1, 0).contiguous()  # (3, A, B)
         parts = [self._step_block([x[..., blk] for x in flat], act[..., blk]) for blk in self._blocks]
         if len(parts) == 1:
             flat, out = parts[0]
@@ -188,9 +193,9 @@ class Sim:
         return out
 
     def _step_block(self, flat: list[Tensor], action: Tensor):
-        force, torque = self._begin(self.cfg, flat, action)
+        begun = self._begin(self.cfg, flat, action)  # force, torque, the broad phase's pairs
         for _ in range(self.cfg.substeps):  # a fixed count of substeps
-            flat = self._substep(self.cfg, self.iterations, flat, force, torque)
+            flat = self._substep(self.cfg, self.iterations, flat, *begun)
         return self._finish(self.cfg, flat)
 
     def set_state(self, st: State) -> Tensor:

@@ -5,10 +5,10 @@ import math
 import pytest
 import torch
 
-from sim import physics
+from sim import levels, physics
 from sim.config import SimConfig
 from sim.scene import make_scene
-from sim.state import flatten
+from sim.state import flatten, state_from_level
 from sim.world import Sim
 
 # After every step, no body overlaps a static one (barrier or border) by more than this.
@@ -248,3 +248,58 @@ def test_take_by_selects_equals_take_by_gather():
         b = 5  # one entry by hand
         assert torch.equal(by_gather[..., 1, 2, b] if x.dim() == 2 + axis else by_gather[..., 1, 2, :, b],
                            x.select(axis, int(slot[1, 2, b]))[..., b])
+
+
+def test_box_path_contacts_equal_the_polygon_path():
+    """The box path's gathers (centre, rotation, half extents) give the contacts of the
+    general path's (world-frame vertices and planes), on levels whose cubes are pushed into
+    the MacGuffin and each other so that many pairs overlap, in rotated, random poses."""
+    cfg = SimConfig()
+    gen = torch.Generator().manual_seed(3)
+    B = 64
+    st = state_from_level(levels.generate(cfg, torch.arange(B), torch.zeros(B, dtype=torch.int64)), torch.arange(B))
+    N = cfg.num_cubes
+    mg = st.poly_pos[:, :1]
+    cubes = mg + (torch.rand(2, N, B, generator=gen) - 0.5) * 5  # within ~2.5 of the MacGuffin's centre
+    rot = torch.randn(2, 1 + N, B, generator=gen)
+    rot = rot / rot.norm(dim=0, keepdim=True)
+    st = st.replace(poly_pos=torch.cat([mg, cubes, st.poly_pos[:, 1 + N:]], dim=1),
+                    poly_rot=torch.cat([rot, st.poly_rot[:, 1 + N:]], dim=1))
+    g = physics.polygon_geometry(st)
+    pairs = physics.select_pairs(cfg, st, g)
+    box, box_slots = physics._poly_poly(cfg, st, g, pairs, boxes=True)
+    poly, poly_slots = physics._poly_poly(cfg, st, g, pairs, boxes=False)
+    assert torch.equal(box_slots, pairs.slots) and torch.equal(poly_slots, pairs.slots)
+    touching = box.lam > 0
+    assert touching.sum() > 200  # many vertex contacts compared
+    assert torch.equal(touching, poly.lam > 0)
+    for name in ("lam", "depth", "nx", "ny", "rix", "riy", "rjx", "rjy", "weight"):
+        x, y, t = torch.broadcast_tensors(getattr(box, name), getattr(poly, name), touching)
+        assert torch.allclose(x[t], y[t], atol=2e-5), name
+    for name in ("wi", "ii", "wj", "ij"):
+        assert torch.equal(*torch.broadcast_tensors(getattr(box, name), getattr(poly, name))), name
+
+
+def test_box_path_ant_contacts_equal_the_polygon_path():
+    """Ants scattered around and inside rotated boxes: the box path's disc-box contacts (in each
+    box's frame) equal the general nearest-feature search's."""
+    cfg = SimConfig()
+    gen = torch.Generator().manual_seed(4)
+    B = 64
+    st = state_from_level(levels.generate(cfg, torch.arange(B), torch.zeros(B, dtype=torch.int64)), torch.arange(B))
+    rot = torch.randn(2, cfg.num_polygons, B, generator=gen)
+    near = st.poly_pos[:, torch.randint(0, cfg.num_polygons, (cfg.num_ants,), generator=gen)]  # (2, A, B)
+    st = st.replace(poly_rot=rot / rot.norm(dim=0, keepdim=True),
+                    ant_pos=near + (torch.rand(2, cfg.num_ants, B, generator=gen) - 0.5) * 4)
+    g = physics.polygon_geometry(st)
+    box, poly = physics._ant_poly(cfg, st, g, boxes=True), physics._ant_poly(cfg, st, g, boxes=False)
+    touching = box.lam > 0
+    deep = (box.depth > cfg.ant_radius) & touching  # centre inside the polygon
+    assert touching.sum() > 100 and deep.sum() > 20  # 148 and 73
+    assert torch.equal(touching, poly.lam > 0)
+    # Near a corner the general search picks the corner or the edge point 1e-4 from it by
+    # a float-rounding tie (distances equal to 1e-7); the box frame's clamp does not.
+    for name in ("lam", "depth", "nx", "ny", "rjx", "rjy"):
+        x, y, t = torch.broadcast_tensors(getattr(box, name), getattr(poly, name), touching)
+        assert torch.allclose(x[t], y[t], atol=5e-4), name
+        assert (x[t] - y[t]).abs().lt(2e-5).float().mean() > 0.95, name  # all but 3 of 148

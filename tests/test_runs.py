@@ -8,12 +8,13 @@ import hive
 from eval.runs import runs_markdown, summarize_run
 
 
-def make_run(root, name, rows, iterations=10, pooling="attention", max_std=None, gamma=0.99):
+def make_run(root, name, rows, iterations=10, pooling="attention", max_std=None, gamma=0.99, worlds=512):
     run = root / name
     run.mkdir()
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (run / "config.json").write_text(json.dumps({"model": {"model": "hive", "pooling": pooling, "max_std": max_std},
-                                                 "ppo": {"gamma": gamma}, "iterations": iterations}))
+                                                 "ppo": {"gamma": gamma, "steps_per_env": 32}, "iterations": iterations,
+                                                 "worlds": worlds}))
     (run / "command.txt").write_text("python hive.py train --run x\npython hive.py train --run x --resume\n")
     return run
 
@@ -32,18 +33,18 @@ def test_summary_by_hand(tmp_path):
     assert s["last_episodes"] == 8 and s["last_success_rate"] == pytest.approx(5 / 8)  # (3 + 2) of 8, by episodes
     assert s["last_policy_std"] == pytest.approx(10 / 3) and s["command"] == "python hive.py train --run x"
     md = runs_markdown([s])
-    assert "| r | hive | 4 / 10 | 0.00M | 0 min | 500 | 0.0M | 0.62 (3) | 3.3 |" in md
+    assert "| r | hive | 512 x 32 | 4 / 10 | 0.00M | 0 min | 500 | 0.0M | 0.62 (3) | 3.3 |" in md
 
 
 def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
     make_run(tmp_path, "stuck", [row(0, 0.3, 3, 0.0, 1.0)], pooling="mean", max_std=1.0)
     assert hive.main(["runs", "--inputs", str(tmp_path / "stuck"), "--out", str(tmp_path / "runs.md")]) == 0
-    assert "| stuck | hive, mean pooling, std <= 1 | 1 / 10 |" in capsys.readouterr().out
+    assert "| stuck | hive, mean pooling, std <= 1 | 512 x 32 | 1 / 10 |" in capsys.readouterr().out
     assert json.loads((tmp_path / "runs.json").read_text())[0]["full_levels_at_env_steps"] is None
     make_run(tmp_path, "alone", [row(0, 0.3, 3, 0.0, 1.0)], pooling="none")
-    make_run(tmp_path, "far", [row(0, 0.3, 3, 0.0, 1.0)], gamma=0.998)  # only a discount off the default is shown
-    assert "| far | hive, gamma 0.998 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "far")])
-    assert "| alone | hive, no pooling | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "alone")])
+    make_run(tmp_path, "far", [row(0, 0.3, 3, 0.0, 1.0)], gamma=0.998, worlds=2048)  # only a discount off the default is shown
+    assert "| far | hive, gamma 0.998 | 2048 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "far")])
+    assert "| alone | hive, no pooling | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "alone")])
     assert "never" in (tmp_path / "runs.md").read_text()
     assert hive.main(["runs", "--inputs", str(tmp_path / "nope")]) == 2
     assert "cannot be read as training runs" in capsys.readouterr().err
