@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 .PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-lstm \
-	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
+	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -53,7 +53,8 @@ train: $(STAMP)
 ITERS ?= 2000
 SEED ?= 1
 WORLDS ?= 512
-RUN_FLAGS = --ants 5 --worlds $(WORLDS) --iterations $(ITERS) --width 64 --bf16 --seed $(SEED) --curriculum.start 0.3
+CURRICULUM ?= 0.3
+RUN_FLAGS = --ants 5 --worlds $(WORLDS) --iterations $(ITERS) --width 64 --bf16 --seed $(SEED) --curriculum.start $(CURRICULUM)
 define train_run
 	@if [ ! -f logs/$(1)/latest.pt ] && [ -f results/runs/$(1)/latest.pt ]; then \
 		mkdir -p logs/$(1) && cp results/runs/$(1)/latest.pt results/runs/$(1)/metrics.jsonl logs/$(1)/ && \
@@ -94,6 +95,13 @@ train-hive-batch: ITERS = 727
 train-hive-batch: WORLDS = 2048
 train-hive-batch: $(STAMP)
 	$(call train_run,hive-batch,--model hive --ppo.steps-per-env 16 --ppo.minibatches 8)
+
+# The joint MLP without the level curriculum (the paper's levels from the first step, as the
+# original trained): is the curriculum what lets our baseline learn? train-mlp's budget.
+train-mlp-nocurriculum: ITERS = 1454
+train-mlp-nocurriculum: CURRICULUM = 1
+train-mlp-nocurriculum: $(STAMP)
+	$(call train_run,mlp-nocurriculum,--model mlp)
 
 # The pooling ablation: the non-recurrent model with mean, no and max pooling (attention is
 # train-hive), at train-hive's budget: 1,453 iterations (23.8M env-steps), where that run stopped.

@@ -38,6 +38,7 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "max_std": model.get("max_std"),
         "gamma": cfg.get("ppo", {}).get("gamma"),
         "worlds": cfg.get("worlds"),
+        "curriculum_start": cfg.get("curriculum", {}).get("start"),
         "steps_per_env": cfg.get("ppo", {}).get("steps_per_env"),
         "iterations": end["iteration"] + 1,
         "planned_iterations": cfg.get("iterations"),
@@ -68,6 +69,8 @@ def runs_markdown(summaries: list[dict]) -> str:
             model += f", std <= {s['max_std']:g}"
         if s.get("gamma") not in (None, PPOConfig.gamma):
             model += f", gamma {s['gamma']:g}"
+        if s.get("curriculum_start") == 1:
+            model += ", no curriculum"
         its = f"{s['iterations']:,}" + (f" / {s['planned_iterations']:,}" if s["planned_iterations"] else "")
         full = "never" if s["full_levels_at_env_steps"] is None else f"{s['full_levels_at_env_steps'] / 1e6:.1f}M"
         batch = "-" if s.get("worlds") is None else f"{s['worlds']} x {s['steps_per_env']}"

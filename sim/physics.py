@@ -350,7 +350,8 @@ def _box_sides(st: State, a: Tensor):
 
 
 def _polygon_sides(st: State, g: Geometry, a: Tensor):
-    """`_box_sides` for any convex polygons: world-frame vertices and planes by per-world gathers."""
+    """`_box_sides` for any convex polygons: world-frame vertices and planes by per-world
+    gathers; also returns which vertices of side i are real (not padding), (2, P, V, B)."""
     lv = st.level
     b = a.flip(0)  # side j
     corners = take(g.verts, a, 1)  # (2, 2, P, V, B): the vertices of side i

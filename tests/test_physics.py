@@ -29,13 +29,15 @@ def static_overlap(cfg: SimConfig, sim: Sim) -> float:
     return max(ap.max().item(), pp.max().item(), pb.max().item(), ants_out.max().item())
 
 
-def test_no_nan_no_escape_no_static_overlap_under_random_and_extreme_actions():
-    cfg = SimConfig(max_steps=150)  # includes resets
+@pytest.mark.parametrize("sides, steps", [(4, 220), (5, 80)])  # boxes (the box path), pentagon cubes (the general one)
+def test_no_nan_no_escape_no_static_overlap_under_random_and_extreme_actions(sides, steps):
+    cfg = SimConfig(max_steps=150, cube_sides=sides)  # includes resets
+    assert physics.boxes_only(cfg) == (sides == 4)
     B = 24
     sim = Sim(cfg, B)
     gen = torch.Generator().manual_seed(0)
     worst = 0.0
-    for t in range(220):
+    for t in range(steps):
         kind = t % 4
         if kind == 0:
             a = torch.rand(B, cfg.num_ants, 3, generator=gen) * 2 - 1
