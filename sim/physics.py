@@ -496,8 +496,9 @@ def substep(cfg: SimConfig, st: State, force: Tensor, torque: Tensor, iterations
     Args:
         force: drive force on each ant, world frame. Shape: (2, A, B).
         torque: drive torque on each ant. Shape: (A, B).
-        pairs: the env step's broad phase (`select_pairs`); None: the config has no
-            candidate polygon pair.
+        pairs: the env step's broad phase (`select_pairs`, None where the config has no
+            candidate polygon pair); a config with candidates and no pairs given chooses
+            them at each Jacobi iteration's positions (as `find_contacts`).
     """
     h = cfg.dt / cfg.substeps
     lv = st.level

@@ -175,10 +175,10 @@ class Sim:
         if tuple(action.shape) != (B, A, 3):
             raise ValueError(f"action has shape {tuple(action.shape)}; expected (worlds, ants, 3) = ({B}, {A}, 3).")
         flat = flatten(self.state)
-        # Worlds-last and contiguous: the compiled pieces read a strided view through transposes
-        # (the step 3-10% slower at 4096 worlds, one-off A/B).
-        act = action.to(self.device, torch.float32).permute(2, 1, 0).contiguous()  # (3, A, B)
-        parts = [self._step_block([x[..., blk] for x in flat], act[..., blk]) for blk in self._blocks]
+        # Worlds-last and contiguous, per block: the compiled pieces read a strided view through
+        # transposes (the step 3-10% slower at 4096 worlds, one-off A/B).
+        act = action.to(self.device, torch.float32).permute(2, 1, 0)  # (3, A, B)
+        parts = [self._step_block([x[..., blk] for x in flat], act[..., blk].contiguous()) for blk in self._blocks]
         if len(parts) == 1:
             flat, out = parts[0]
         else:  # world-last state concatenates on its last axis, batch-first outputs on their first

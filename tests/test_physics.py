@@ -224,7 +224,7 @@ def test_broad_phase_step_equals_the_all_pairs_step():
 
 def test_broad_phase_keeps_the_deepest_overlap():
     """With room for one pair, of two overlapping pairs only the deeper one is pushed apart
-    (in one substep: the next one finds the other pair deepest)."""
+    (in one step: the next step's broad phase finds the other pair deepest)."""
     boxes = {1: (-10.0, 0.0, 0.0, 1.0, 1.0), 2: (-9.3, 0.0, 0.0, 1.0, 3.0),  # overlap 0.3
              0: (0.0, 0.0, 0.0, 3.0, 3.0), 3: (1.9, 0.0, 0.0, 1.0, 1.0)}  # overlap 0.1
     moved = {}
@@ -269,9 +269,8 @@ def test_box_path_contacts_equal_the_polygon_path():
                     poly_rot=torch.cat([rot, st.poly_rot[:, 1 + N:]], dim=1))
     g = physics.polygon_geometry(st)
     pairs = physics.select_pairs(cfg, st, g)
-    box, box_slots = physics._poly_poly(cfg, st, g, pairs, boxes=True)
-    poly, poly_slots = physics._poly_poly(cfg, st, g, pairs, boxes=False)
-    assert torch.equal(box_slots, pairs.slots) and torch.equal(poly_slots, pairs.slots)
+    box, _ = physics._poly_poly(cfg, st, g, pairs, boxes=True)
+    poly, _ = physics._poly_poly(cfg, st, g, pairs, boxes=False)
     touching = box.lam > 0
     assert touching.sum() > 200  # many vertex contacts compared
     assert torch.equal(touching, poly.lam > 0)
@@ -305,3 +304,24 @@ def test_box_path_ant_contacts_equal_the_polygon_path():
         x, y, t = torch.broadcast_tensors(getattr(box, name), getattr(poly, name), touching)
         assert torch.allclose(x[t], y[t], atol=5e-4), name
         assert (x[t] - y[t]).abs().lt(2e-5).float().mean() > 0.95, name  # all but 3 of 148
+
+
+def test_broad_phase_pairs_that_do_not_touch_give_no_contacts():
+    """With room for more pairs than overlap, the broad phase also hands the contact test pairs
+    whose boxes are apart and pairs with an empty slot (not live): only the overlapping pair
+    gets contacts, on both the box and the general path."""
+    boxes = {0: (0.0, 0.0, 0.0, 3.0, 3.0), 1: (-1.9, 0.0, 0.3, 1.0, 1.0),  # overlaps the MacGuffin
+             2: (6.0, 0.0, 0.0, 1.0, 1.0)}  # apart from both
+    cfg = SimConfig(contact_pairs=6)
+    st = make_scene(cfg, ants=[], boxes=boxes)
+    g = physics.polygon_geometry(st)
+    pairs = physics.select_pairs(cfg, st, g)
+    slots = {tuple(sorted(p)) for p in pairs.slots[:, :, 0].T.tolist()}
+    live = dict(zip(map(tuple, pairs.slots[:, :, 0].T.tolist()), pairs.live[:, 0].tolist()))
+    assert {(0, 1), (0, 2), (1, 2)} <= slots and len(slots) == 6  # three live pairs, three with an empty slot
+    assert sum(live.values()) == 3
+    for boxes_path in (True, False):
+        c, slot_i = physics._poly_poly(cfg, st, g, pairs, boxes=boxes_path)
+        per_pair = (c.lam > 0).sum(dim=(0, 2))[:, 0]  # vertex contacts of each selected pair
+        for p, n in zip(pairs.slots[:, :, 0].T.tolist(), per_pair.tolist()):
+            assert (n > 0) == (sorted(p) == [0, 1]), (p, n)
