@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 .PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-lstm \
-	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
+	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -95,6 +95,14 @@ train-hive-batch: ITERS = 727
 train-hive-batch: WORLDS = 2048
 train-hive-batch: $(STAMP)
 	$(call train_run,hive-batch,--model hive --ppo.steps-per-env 16 --ppo.minibatches 8)
+
+# A fifth round: the non-recurrent model with the progress reward measured along the
+# shortest path round the barriers (--sim.progress-distance path, sim/path.py) instead of
+# the paper's straight line; evaluation is unchanged. train-hive's budget (README, "Why it
+# falls short").
+train-hive-path: ITERS = 1453
+train-hive-path: $(STAMP)
+	$(call train_run,hive-path,--model hive --sim.progress-distance path)
 
 # The joint MLP without the level curriculum (the paper's levels from the first step, as the
 # original trained): is the curriculum what lets our baseline learn? train-mlp's budget.

@@ -113,10 +113,12 @@ def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | to
 def evaluation_config(trained: SimConfig, num_ants: int, seed: int, barriers: int | None = None,
                       min_barriers: int | None = None, cubes: int | None = None) -> SimConfig:
     """The world an evaluation plays: the trained world with ``num_ants`` ants, all active,
-    on the held-out levels of ``seed``, always at the paper's difficulty (no curriculum);
+    on the held-out levels of ``seed``, always at the paper's difficulty (no curriculum) and
+    with the paper's straight-line progress;
     optionally with other barrier or cube counts (generalisation probes)."""
     changes = {"num_ants": num_ants, "min_active_ants": None, "seed": eval_level_seed(seed),
-               "goal_distance_scale": 1.0, "ant_spawn_radius": None}
+               "goal_distance_scale": 1.0, "ant_spawn_radius": None,
+               "progress_distance": "straight"}
     if barriers is not None:
         changes.update(max_barriers=barriers, min_barriers=min(trained.min_barriers, barriers))
     if min_barriers is not None:

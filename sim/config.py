@@ -138,6 +138,15 @@ class SimConfig:
     """v_th, the MacGuffin speed below which it counts as stuck (original: 0.1)."""
     success_bonus: float = 1.0
     """gamma, the reward when the MacGuffin's centre enters the goal square."""
+    progress_distance: str = "straight"
+    """What d measures in the progress reward: "straight", the centre-to-centre distance (the
+    paper's), or "path", ours, the shortest path of the MacGuffin's centre round the barriers
+    grown by path_clearance (`sim.path`), so carrying it round a barrier is progress.
+    Evaluation always uses "straight"; success does not depend on it."""
+    path_clearance: float = 1.38
+    """How far each barrier (and the arena's border) grows for the path distance: just under
+    1.5 cos 22.5 deg, so that a MacGuffin's centre, held 1.5 or more from every barrier point,
+    is outside every grown octagon (`sim.path`)."""
 
     # --- levels ---------------------------------------------------------------------------
     seed: int = 0
@@ -226,6 +235,9 @@ def _check(cfg: SimConfig) -> None:
          "goal_distance_scale", "it must be a number in [0.2, 1] (below 0.2 the goal could overlap the MacGuffin)")
     need(cfg.ant_spawn_radius is None or (isinstance(cfg.ant_spawn_radius, (int, float))
                                           and cfg.ant_spawn_radius > 0), "ant_spawn_radius", "it must be None or a number > 0")
+    need(cfg.progress_distance in ("straight", "path"), "progress_distance", 'it must be "straight" or "path"')
+    need(isinstance(cfg.path_clearance, (int, float)) and 0 <= cfg.path_clearance < cfg.arena_half / 2, "path_clearance",
+         "it must be a number in [0, arena_half / 2)")
     need(isinstance(cfg.substeps, int) and 1 <= cfg.substeps <= 64, "substeps", "it must be an integer in 1..64")
     need(isinstance(cfg.contact_pairs, int) and 1 <= cfg.contact_pairs <= 256, "contact_pairs",
          "it must be an integer in 1..256")

@@ -13,7 +13,7 @@ import math
 import torch
 from torch import Tensor
 
-from sim import geometry, rng
+from sim import geometry, path, rng
 from sim.config import SimConfig, ant_spawn_cell
 from sim.state import Level
 
@@ -107,8 +107,28 @@ def generate(cfg: SimConfig, world_id: Tensor, episode: Tensor) -> Level:
         poly_spin_friction=spin,
         poly_active=poly_active,
         goal_pos=goal_pos,
-        start_dist=torch.linalg.vector_norm(mg_pos - goal_pos, dim=0),
+        **path_fields(cfg, mg_pos, goal_pos, bar_pos, bar_half, bar_active),
     ))
+
+
+def path_fields(cfg: SimConfig, mg_pos: Tensor, goal_pos: Tensor, bar_pos: Tensor, bar_half: Tensor,
+                bar_active: Tensor) -> dict[str, Tensor]:
+    """The `Level` fields of the progress distance: start_dist and the path graph (`sim.path`).
+    With the straight distance the graph has no barriers (zero-size fields), so neither level
+    generation nor the step pays for it.
+
+    Args:
+        mg_pos, goal_pos: Shape: (2, B). bar_pos, bar_half: axis-aligned barriers, (2, M, B);
+        bar_active: (M, B).
+    """
+    if cfg.progress_distance != "path":  # no barrier slots in the graph: zero-size fields
+        bar_pos, bar_half, bar_active = bar_pos[:, :0], bar_half[:, :0], bar_active[:0]
+    offset = path.octagons(bar_half, bar_active, cfg.path_clearance)
+    node = path.vertices(bar_pos, offset)
+    node_dist = path.vertex_distances(bar_pos, offset, node, goal_pos, cfg.arena_half, cfg.path_clearance)
+    start = path.distance(mg_pos, goal_pos, bar_pos, offset, node, node_dist)
+    return dict(start_dist=start, path_centre=bar_pos.contiguous(), path_offset=offset, path_node=node,
+                path_node_dist=node_dist)
 
 
 def spin_friction(cfg: SimConfig, inertia_per_mass: Tensor) -> Tensor:

@@ -25,6 +25,7 @@ import torch
 from torch import Tensor
 
 from sim import lidar as lidar_mod
+from sim import path
 from sim.config import SimConfig
 from sim.physics import Geometry
 from sim.state import State
@@ -87,8 +88,12 @@ def goal_reached(cfg: SimConfig, st: State) -> Tensor:
     return (d[0] <= half) & (d[1] <= half)
 
 
-def macguffin_distance(st: State) -> Tensor:
-    """d_t, MacGuffin centre to goal centre. Shape: (B,)."""
+def macguffin_distance(cfg: SimConfig, st: State) -> Tensor:
+    """d_t, MacGuffin centre to goal centre: in a straight line, or round the barriers with
+    `cfg.progress_distance = "path"` (`sim.path`). Shape: (B,)."""
+    if cfg.progress_distance == "path":  # a config constant, not data
+        lv = st.level
+        return path.distance(st.poly_pos[:, 0], lv.goal_pos, lv.path_centre, lv.path_offset, lv.path_node, lv.path_node_dist)
     return torch.linalg.vector_norm(st.poly_pos[:, 0] - st.level.goal_pos, dim=0)
 
 

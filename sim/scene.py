@@ -68,12 +68,15 @@ def make_scene(cfg: SimConfig, ants: list[tuple[float, float, float]], boxes: di
     spin = torch.where(movable, levels.spin_friction(cfg, ipm), 0.0)
 
     goal_pos = torch.tensor(goal, dtype=torch.float32)[:, None]
+    bars = slice(1 + cfg.num_cubes, K)
+    if cfg.progress_distance == "path" and any(boxes[k][2] % math.pi != 0 for k in range(bars.start, K) if k in boxes):
+        raise ValueError('progress_distance = "path" needs axis-aligned barriers: give barrier slots an angle of 0 or pi.')
     lv = lv.__class__(
         episode=lv.episode, ant_pos=ant_pos, ant_dir=ant_dir, ant_active=ant_active,
         poly_pos=pos, poly_rot=torch.stack([torch.cos(ang), torch.sin(ang)]), poly_local=local[..., None], poly_normal=normal[..., None],
         poly_offset=offset[..., None], poly_vertex_weight=weight[..., None],
         poly_inv_mass=inv_mass[:, None], poly_inv_inertia=inv_inertia[:, None], poly_spin_friction=spin[:, None],
         poly_active=active, goal_pos=goal_pos,
-        start_dist=torch.linalg.vector_norm(pos[:, 0] - goal_pos, dim=0),
+        **levels.path_fields(cfg, pos[:, 0], goal_pos, pos[:, bars], half[:, bars, None], active[bars]),
     )
     return state_from_level(lv, zero)

@@ -40,7 +40,12 @@ class Level:
     poly_spin_friction: Tensor  # (K, B) angular deceleration from ground friction, rad/s^2
     poly_active: Tensor  # (K, B) bool, which polygon slots exist in this level
     goal_pos: Tensor  # (2, B) goal square centre, arena units
-    start_dist: Tensor  # (B,) d_0, MacGuffin-to-goal distance at the start
+    start_dist: Tensor  # (B,) d_0, MacGuffin-to-goal distance at the start (straight or path, per config)
+    path_centre: Tensor  # (2, M, B) barrier centres for the path distance (sim.path), arena units;
+    #   M = 0 (zero-size path fields) unless cfg.progress_distance is "path"
+    path_offset: Tensor  # (M, 8, B) the grown barriers' octagon plane offsets; -1 for an unused slot
+    path_node: Tensor  # (2, 8 M, B) the path graph's vertices, arena units
+    path_node_dist: Tensor  # (8 M, B) each vertex's path distance to the goal; sim.path.FAR if none
 
 
 @dataclass

@@ -42,7 +42,7 @@ def clean_action(action: Tensor) -> Tensor:
 
 def finish_step(cfg: SimConfig, st: State) -> tuple[State, StepOutput]:
     """After the physics: reward, episode ends, reset of ended worlds (by mask), observation."""
-    dist = observe.macguffin_distance(st)
+    dist = observe.macguffin_distance(cfg, st)
     speed = torch.linalg.vector_norm(st.poly_vel[:, 0], dim=0)
     success = observe.goal_reached(cfg, st)
     reward = observe.reward(cfg, st.prev_dist, dist, st.level.start_dist, speed, success)
