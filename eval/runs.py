@@ -39,6 +39,7 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "gamma": cfg.get("ppo", {}).get("gamma"),
         "worlds": cfg.get("worlds"),
         "curriculum_start": cfg.get("curriculum", {}).get("start"),
+        "progress_distance": cfg.get("sim", {}).get("progress_distance"),
         "steps_per_env": cfg.get("ppo", {}).get("steps_per_env"),
         "iterations": end["iteration"] + 1,
         "planned_iterations": cfg.get("iterations"),
@@ -71,6 +72,8 @@ def runs_markdown(summaries: list[dict]) -> str:
             model += f", gamma {s['gamma']:g}"
         if s.get("curriculum_start") == 1:
             model += ", no curriculum"
+        if s.get("progress_distance") == "path":
+            model += ", path progress"
         its = f"{s['iterations']:,}" + (f" / {s['planned_iterations']:,}" if s["planned_iterations"] else "")
         full = "never" if s["full_levels_at_env_steps"] is None else f"{s['full_levels_at_env_steps'] / 1e6:.1f}M"
         batch = "-" if s.get("worlds") is None else f"{s['worlds']} x {s['steps_per_env']}"
