@@ -34,12 +34,14 @@ def cube_bound_radius(cfg: SimConfig) -> float:
     return side * math.sqrt(0.5) if cfg.cube_sides == 4 else side / 2
 
 
-def generate(cfg: SimConfig, world_id: Tensor, episode: Tensor) -> Level:
+def generate(cfg: SimConfig, world_id: Tensor, episode: Tensor, compiled: bool = False) -> Level:
     """Levels for B worlds.
 
     Args:
         world_id: Shape: (B,), int64.
         episode: Shape: (B,), int64.
+        compiled: draw the random bits through a compiled kernel (`rng.uniform`): the same
+            levels, bit for bit (tests/test_levels.py), about a quarter faster at 4096 worlds.
 
     Returns:
         A `Level` with worlds last; K = 1 + num_cubes + max_barriers polygon slots.
@@ -47,15 +49,16 @@ def generate(cfg: SimConfig, world_id: Tensor, episode: Tensor) -> Level:
     dev = world_id.device
     B, L, V = world_id.shape[0], cfg.arena_half, cfg.num_vertices
     key = lambda stream: rng.stream_key(cfg.seed, world_id, episode, stream)  # noqa: E731
+    draw = lambda stream, n: rng.uniform(key(stream), n, compiled=compiled)  # noqa: E731
 
     # MacGuffin and goal: 3-6 units in from a random wall, the goal by the opposite wall.
-    side = (rng.uniform(key(_SIDE), 1)[0] * 4).long().clamp(max=3)  # (B,)
+    side = (draw(_SIDE, 1)[0] * 4).long().clamp(max=3)  # (B,)
     wall = torch.tensor(_WALL_DIR, device=dev)[side].T  # (2, B)
     along = torch.stack([wall[1].abs(), wall[0].abs()])  # (2, B) unit vector along that wall
     span = L - cfg.start_wall_max
 
     def by_wall(stream: int, sign: float) -> Tensor:
-        u = rng.uniform(key(stream), 2)
+        u = draw(stream, 2)
         inward = cfg.start_wall_min + (cfg.start_wall_max - cfg.start_wall_min) * u[0]
         return sign * wall * (L - inward) + along * (span * (2 * u[1] - 1))
 
@@ -64,9 +67,9 @@ def generate(cfg: SimConfig, world_id: Tensor, episode: Tensor) -> Level:
     mg_half = torch.full((2, B), cfg.macguffin_size / 2, device=dev)
     goal_half = torch.full((2, B), cfg.goal_size / 2, device=dev)
 
-    bar_pos, bar_half, bar_active = _barriers(cfg, key, mg_pos, mg_half, goal_pos, goal_half)
+    bar_pos, bar_half, bar_active = _barriers(cfg, draw, mg_pos, mg_half, goal_pos, goal_half)
     cube_pos, cube_verts, cube_angle, cube_inertia_per_mass = _cubes(
-        cfg, key, mg_pos, mg_half, goal_pos, goal_half, bar_pos, bar_half, bar_active)
+        cfg, key, draw, compiled, mg_pos, mg_half, goal_pos, goal_half, bar_pos, bar_half, bar_active)
 
     # Assemble the K polygon slots: MacGuffin, cubes, barriers.
     mg_verts = geometry.box_vertices(mg_half[0][None], mg_half[1][None], V).permute(0, 1, 3, 2)  # (2, 1, V, B)
@@ -88,8 +91,8 @@ def generate(cfg: SimConfig, world_id: Tensor, episode: Tensor) -> Level:
     poly_rot = torch.stack([torch.cos(poly_angle), torch.sin(poly_angle)])  # (2, K, B)
     poly_active = torch.cat([torch.ones(1 + N, B, dtype=torch.bool, device=dev), bar_active])
 
-    ant_pos, ant_angle = _ants(cfg, key, poly_pos, poly_rot, normal, offset, poly_active)
-    ant_active = _team(cfg, key, B, dev)
+    ant_pos, ant_angle = _ants(cfg, key, draw, compiled, poly_pos, poly_rot, normal, offset, poly_active)
+    ant_active = _team(cfg, draw, B, dev)
 
     return contiguous(Level(
         episode=episode.clone(),
@@ -155,14 +158,14 @@ def _take(x: Tensor, idx: Tensor) -> Tensor:
     return x.gather(1, idx[None, None].expand(2, 1, -1))[:, 0]
 
 
-def _barriers(cfg, key, mg_pos, mg_half, goal_pos, goal_half):
+def _barriers(cfg, draw, mg_pos, mg_half, goal_pos, goal_half):
     """0..max_barriers axis-aligned walls by rejection sampling, 30 tries each, in order."""
     dev, B, L, T, M = mg_pos.device, mg_pos.shape[1], cfg.arena_half, cfg.barrier_tries, cfg.max_barriers
-    want = cfg.min_barriers + (rng.uniform(key(_NBAR), 1)[0] * (M - cfg.min_barriers + 1)).long()  # (B,)
+    want = cfg.min_barriers + (draw(_NBAR, 1)[0] * (M - cfg.min_barriers + 1)).long()  # (B,)
     pos = torch.zeros(2, M, B, device=dev)
     half = torch.zeros(2, M, B, device=dev)
     active = torch.zeros(M, B, dtype=torch.bool, device=dev)
-    u = rng.uniform(key(_BAR), 4 * T * max(M, 1)).view(max(M, 1), 4, T, B)
+    u = draw(_BAR, 4 * T * max(M, 1)).view(max(M, 1), 4, T, B)
     for m in range(M):  # a fixed count of slots; each sees the ones placed before it
         horizontal = u[m, 0] < 0.5  # (T, B)
         length = cfg.barrier_length_min + (cfg.barrier_length_max - cfg.barrier_length_min) * u[m, 1]
@@ -182,7 +185,7 @@ def _barriers(cfg, key, mg_pos, mg_half, goal_pos, goal_half):
 
 
 def _random_cells(key: Tensor, G: int, cell: float, L: float, jitter: float, n: int, near: Tensor | None = None,
-                  radius: float | None = None):
+                  radius: float | None = None, compiled: bool = False):
     """n distinct random cells of a G x G grid per world, each with a jittered point; with
     ``near`` (2, B) and ``radius``, cells whose centre lies within radius of it come first.
 
@@ -190,7 +193,7 @@ def _random_cells(key: Tensor, G: int, cell: float, L: float, jitter: float, n: 
         points (2, n, B) and their random keys (n, B) in increasing order, in [0, 2).
     """
     C = G * G
-    u = rng.uniform(key, C)  # (C, B)
+    u = rng.uniform(key, C, compiled=compiled)  # (C, B)
     origin = -G * cell / 2
     if radius is not None:
         idx = torch.arange(C, device=u.device)
@@ -198,7 +201,8 @@ def _random_cells(key: Tensor, G: int, cell: float, L: float, jitter: float, n: 
         far = torch.linalg.vector_norm(centre[:, :, None] - near[:, None], dim=0) > radius  # (C, B)
         u = u + far.to(u.dtype)
     keys, cells = torch.topk(u, n, dim=0, largest=False)  # (n, B): a random subset, in key order
-    jit = torch.stack([rng.uniform_at(key, C + cells), rng.uniform_at(key, 2 * C + cells)]) * 2 - 1  # (2, n, B)
+    jit = torch.stack([rng.uniform_at(key, C + cells, compiled=compiled),
+                       rng.uniform_at(key, 2 * C + cells, compiled=compiled)]) * 2 - 1  # (2, n, B)
     cx, cy = cells % G, cells // G
     pts = torch.stack([origin + (cx + 0.5) * cell, origin + (cy + 0.5) * cell]) + jitter * jit
     return pts, keys
@@ -211,14 +215,15 @@ def _pick_valid(pts: Tensor, keys: Tensor, valid: Tensor, n: int) -> Tensor:
     return pts.gather(1, idx[None].expand(2, n, -1))
 
 
-def _cubes(cfg, key, mg_pos, mg_half, goal_pos, goal_half, bar_pos, bar_half, bar_active):
+def _cubes(cfg, key, draw, compiled, mg_pos, mg_half, goal_pos, goal_half, bar_pos, bar_half, bar_active):
     """num_cubes movable polygons in distinct cells of a coarse grid, clear of everything."""
     dev, B, L, N, V = mg_pos.device, mg_pos.shape[1], cfg.arena_half, cfg.num_cubes, cfg.num_vertices
     cell = cube_cell(cfg)
     G = int(2 * L // cell)
     R = cube_bound_radius(cfg)
     n_cand = min(G * G, max(4 * N, 16))
-    pts, keys = _random_cells(key(_CUBE_CELL), G, cell, L, (cell - 2 * R - cfg.spawn_clearance) / 2, n_cand)
+    pts, keys = _random_cells(key(_CUBE_CELL), G, cell, L, (cell - 2 * R - cfg.spawn_clearance) / 2, n_cand,
+                               compiled=compiled)
     need = R + cfg.spawn_clearance
     zero = torch.zeros(2, 1, 1, device=dev)
     ok = geometry.aabb_gap(pts, zero, mg_pos[:, None], mg_half[:, None]) >= need
@@ -227,7 +232,7 @@ def _cubes(cfg, key, mg_pos, mg_half, goal_pos, goal_half, bar_pos, bar_half, ba
     ok &= ((gap >= need) | ~bar_active[None]).all(dim=1)
     pos = _pick_valid(pts, keys, ok, N)  # (2, N, B)
 
-    u = rng.uniform(key(_CUBE_SIZE), 2 * N).view(2, N, B)
+    u = draw(_CUBE_SIZE, 2 * N).view(2, N, B)
     scale = cfg.cube_scale_min + (cfg.cube_scale_max - cfg.cube_scale_min) * u
     half = cfg.cube_base * scale / 2  # (2, N, B)
     if cfg.cube_sides == 4:
@@ -236,31 +241,31 @@ def _cubes(cfg, key, mg_pos, mg_half, goal_pos, goal_half, bar_pos, bar_half, ba
     else:  # a regular polygon with circumradius = half the first side
         verts = geometry.regular_vertices(half[0], cfg.cube_sides, V)
         ipm = half[0] ** 2 * (2 + math.cos(2 * math.pi / cfg.cube_sides)) / 6
-    angle = rng.uniform(key(_CUBE_ANGLE), N).view(N, B) * (2 * math.pi)
+    angle = draw(_CUBE_ANGLE, N).view(N, B) * (2 * math.pi)
     return pos, verts.permute(0, 1, 3, 2), angle, ipm
 
 
-def _ants(cfg, key, poly_pos, poly_rot, normal, offset, poly_active):
+def _ants(cfg, key, draw, compiled, poly_pos, poly_rot, normal, offset, poly_active):
     """A ants in distinct cells of a fine grid, clear of every polygon, random headings."""
     L, A, B = cfg.arena_half, cfg.num_ants, poly_pos.shape[-1]
     cell = ant_spawn_cell(cfg)
     G = int(2 * L // cell)
     n_cand = min(G * G, 4 * A + 32)
     pts, keys = _random_cells(key(_ANT_CELL), G, cell, L, (cell - 2 * cfg.ant_radius - cfg.spawn_clearance) / 2, n_cand,
-                              near=poly_pos[:, 0], radius=cfg.ant_spawn_radius)
+                              near=poly_pos[:, 0], radius=cfg.ant_spawn_radius, compiled=compiled)
     nw, ow = geometry.world_planes(normal, offset, poly_pos, poly_rot[0], poly_rot[1])
     # Signed plane distance max_e (n . p - o) is a lower bound of the true distance outside.
     sep = (nw[0][None] * pts[0][:, None, None] + nw[1][None] * pts[1][:, None, None] - ow[None]).amax(dim=2)  # (n, K, B)
     ok = ((sep >= cfg.ant_radius + cfg.spawn_clearance) | ~poly_active[None]).all(dim=1)  # (n, B)
     pos = _pick_valid(pts, keys, ok, A)
-    angle = rng.uniform(key(_ANT_ANGLE), A).view(A, B) * (2 * math.pi)
+    angle = draw(_ANT_ANGLE, A).view(A, B) * (2 * math.pi)
     return pos, angle
 
 
-def _team(cfg: SimConfig, key, B: int, dev) -> Tensor:
+def _team(cfg: SimConfig, draw, B: int, dev) -> Tensor:
     """All A slots active, unless the config draws a team size per level."""
     A = cfg.num_ants
     if cfg.min_active_ants is None:
         return torch.ones(A, B, dtype=torch.bool, device=dev)
-    n = cfg.min_active_ants + (rng.uniform(key(_TEAM), 1)[0] * (A - cfg.min_active_ants + 1)).long()  # (B,)
+    n = cfg.min_active_ants + (draw(_TEAM, 1)[0] * (A - cfg.min_active_ants + 1)).long()  # (B,)
     return torch.arange(A, device=dev)[:, None] < n[None]

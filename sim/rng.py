@@ -45,31 +45,51 @@ def stream_key(seed: int, world: torch.Tensor, episode: torch.Tensor, stream: in
     return hash32(k ^ (stream * 0x9E3779B9 & _MASK32))
 
 
-def uniform(key: torch.Tensor, n: int, low: float | torch.Tensor = 0.0, high: float | torch.Tensor = 1.0) -> torch.Tensor:
+def uniform(key: torch.Tensor, n: int, low: float | torch.Tensor = 0.0, high: float | torch.Tensor = 1.0,
+            compiled: bool = False) -> torch.Tensor:
     """n uniform floats per world, in [low, high).
 
     Args:
         key: per-world keys from `stream_key`. Shape: (B,).
         n: draws per world.
+        compiled: mix the bits with `torch.compile` (one fused kernel instead of a dozen
+            passes over int64 tensors; the same bits, so the same floats).
 
     Returns:
         Shape: (n, B), float32 (worlds last, like the simulator's state).
     """
     i = torch.arange(n, device=key.device, dtype=torch.int64)[:, None]  # (n, 1)
-    return uniform_at(key, i, low, high)
+    return uniform_at(key, i, low, high, compiled)
 
 
 def uniform_at(key: torch.Tensor, index: torch.Tensor, low: float | torch.Tensor = 0.0,
-               high: float | torch.Tensor = 1.0) -> torch.Tensor:
+               high: float | torch.Tensor = 1.0, compiled: bool = False) -> torch.Tensor:
     """The draws number `index` of each world's stream: uniform(key, n)[i] without the rest.
 
     Args:
         key: Shape: (B,).
         index: draw numbers, int64 >= 0. Shape: (n, B) or (n, 1).
+        compiled: as `uniform`.
 
     Returns:
         Shape: (n, B), float32 in [low, high).
     """
-    bits = hash32(key[None, :] ^ hash32(index * 0x632BE5AB + 0x1B873593))
+    bits = (_compiled_bits() if compiled else _bits)(key, index)
+    # The float part stays eager: a compiled kernel may fuse it into other roundings.
     u = (bits >> 8).to(torch.float32) * (1.0 / (1 << 24))  # 24 bits: exact in float32, never 1.0
     return low + (high - low) * u
+
+
+def _bits(key: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """32 random bits per (index, world): int64 in [0, 2**32). Shape: index's (n, B) or (n, 1) x key's (B,)."""
+    return hash32(key[None, :] ^ hash32(index * 0x632BE5AB + 0x1B873593))
+
+
+_COMPILED: list = []
+
+
+def _compiled_bits():
+    """`_bits` through torch.compile with dynamic shapes: one compile for every draw's shape."""
+    if not _COMPILED:
+        _COMPILED.append(torch.compile(_bits, dynamic=True))
+    return _COMPILED[0]

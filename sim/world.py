@@ -131,6 +131,7 @@ class Sim:
         if not isinstance(block_worlds, int) or block_worlds < 1:
             raise ConfigError(f"block_worlds = {block_worlds!r} is invalid: it must be an integer >= 1.")
         self.iterations = solver_iterations
+        self.compiled = compile
         n_blocks = -(-num_worlds // block_worlds)
         size = -(-num_worlds // n_blocks)  # equal blocks (the last may be smaller): one compile, at most two
         self._blocks = [slice(lo, min(lo + size, num_worlds)) for lo in range(0, num_worlds, size)]
@@ -147,15 +148,20 @@ class Sim:
     def reset(self) -> Tensor:
         """Start every world at episode 0 of its level sequence. Returns obs (B, A, D)."""
         episode = torch.zeros_like(self.world_id)
-        self.state = state_from_level(levels.generate(self.level_cfg, self.world_id, episode), self.world_id)
+        self.state = state_from_level(self._generate(episode), self.world_id)
         self._refresh_next_levels()
         self.obs = observe.observe(self.cfg, self.state, physics.polygon_geometry(self.state))
         return self.obs
 
     def _refresh_next_levels(self) -> None:
-        nxt = levels.generate(self.level_cfg, self.world_id, self.state.level.episode + 1)
+        nxt = self._generate(self.state.level.episode + 1)
         self.state = self.state.replace(next_level=nxt)
         self._since_refresh = 0
+
+    def _generate(self, episode: Tensor):
+        # With compile, the random bits come from one compiled kernel (the same bits): the
+        # level refresh at 4096 worlds took 176 -> 129 ms (one-off, the same process).
+        return levels.generate(self.level_cfg, self.world_id, episode, compiled=self.compiled)
 
     def set_curriculum(self, goal_distance_scale: float = 1.0, ant_spawn_radius: float | None = None) -> None:
         """Draw the following levels with the curriculum's knobs (the `SimConfig` fields of

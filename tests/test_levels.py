@@ -114,3 +114,16 @@ def test_polygon_cubes_are_regular_and_convex():
     assert torch.all(inside > -1e-4)
     assert torch.all(lv.poly_vertex_weight[1:1 + cfg.num_cubes].sum(1) == 3)
     assert torch.all(lv.poly_vertex_weight[0].sum(0) == 4)
+
+
+def test_compiled_bits_draw_the_same_levels():
+    # Sim(compile=True) draws its levels' random bits through one compiled kernel
+    # (rng.uniform(..., compiled=True)); the levels must be the same, bit for bit.
+    cfg = SimConfig(min_active_ants=2, goal_distance_scale=0.4, ant_spawn_radius=6.0)
+    world = torch.arange(300, 557)
+    episode = torch.arange(257) % 5
+    for c in (cfg, SimConfig()):
+        eager = levels.generate(c, world, episode)
+        fast = levels.generate(c, world, episode, compiled=True)
+        for name, x in vars(eager).items():
+            assert torch.equal(x, getattr(fast, name)), name
