@@ -57,15 +57,18 @@ def plot_training_curves(runs: list[str | Path], out: str | Path, labels: list[s
     panels = [("reward_per_step", "reward per step"), ("success_rate", "training success rate")]
     if has_stage:
         panels.append(("curriculum_stage", "curriculum stage (1 = paper's levels)"))
-    fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.4 * len(panels)), sharex=True, dpi=120)
-    for rows, label in zip(data, labels):
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.4 * len(panels)), sharex=True, dpi=120)
+    # Up to 20 runs get distinct colours (the default cycle repeats after 10).
+    colours = plt.get_cmap("tab20" if len(runs) > 10 else "tab10").colors
+    for i, (rows, label) in enumerate(zip(data, labels)):
         x = _column(rows, "env_steps")
         for ax, (key, _) in zip(axes, panels):
-            ax.plot(x, smooth(_column(rows, key), 1 if key == "curriculum_stage" else window), label=label, lw=1.2)
+            ax.plot(x, smooth(_column(rows, key), 1 if key == "curriculum_stage" else window), label=label, lw=1.2,
+                    color=colours[i % len(colours)])
     for ax, (_, title) in zip(axes, panels):
         ax.set_ylabel(title, fontsize=8)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the panels, covering none
     axes[-1].set_xlabel("env-steps")
     fig.tight_layout()
     return _save(fig, out)
