@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 .PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-lstm \
-	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
+	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -103,6 +103,15 @@ train-hive-batch: $(STAMP)
 train-hive-path: ITERS = 1453
 train-hive-path: $(STAMP)
 	$(call train_run,hive-path,--model hive --sim.progress-distance path)
+
+# A sixth round: the non-recurrent model trained on levels where, half the time, the first
+# barrier is drawn across the MacGuffin's straight line to the goal (--sim.blocking-barrier
+# 0.5: 68% of full-distance levels then have one, against 37%), since 254 of the shipped
+# model's 377 failures are on such levels; the curriculum holds them back until the paper's
+# levels (stage 1); evaluation is unchanged. train-hive's budget.
+train-hive-block: ITERS = 1453
+train-hive-block: $(STAMP)
+	$(call train_run,hive-block,--model hive --sim.blocking-barrier 0.5)
 
 # The joint MLP without the level curriculum (the paper's levels from the first step, as the
 # original trained): is the curriculum what lets our baseline learn? train-mlp's budget.

@@ -285,7 +285,9 @@ def run_eval(args: Eval) -> dict:
             print(f"{who}, {A} ants, seed {args.seed}: success {r['success_rate']:.3f} "
                   f"({r['completed']} / {r['episodes']}), avg. time left {r['avg_time_left']:.4f}, "
                   f"final distance {r['mean_final_distance']:.2f}, progress {r['mean_progress']:.3f}; by barriers: "
-                  + ", ".join(f"{b}: {v['success_rate']:.3f} ({v['episodes']})" for b, v in r["by_barriers"].items()))
+                  + ", ".join(f"{b}: {v['success_rate']:.3f} ({v['episodes']})" for b, v in r["by_barriers"].items())
+                  + "; start line " + ", ".join(f"{k}: {v['success_rate']:.3f} ({v['episodes']})"
+                                                for k, v in r["by_start_line"].items()))
     out = results[0] if len(results) == 1 else {"by_ants": results}
     if args.json:
         print(json.dumps(out))

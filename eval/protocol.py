@@ -19,6 +19,7 @@ from ppo.train import TRAIN_SEED_LIMIT
 from eval.policies import Policy, actor_policy
 from sim.config import SimConfig
 from sim.env import HiveEnv
+from sim.levels import start_line_blocked
 
 EVAL_SEED_BASE = TRAIN_SEED_LIMIT
 """Evaluation seed s plays the levels of seed EVAL_SEED_BASE + s; training seeds lie below it."""
@@ -40,13 +41,17 @@ class Episodes:
     final_distance: torch.Tensor  # float, MacGuffin-to-goal distance at its end
     progress: torch.Tensor  # float, 1 - d_end / d_0
     barriers: torch.Tensor | None = None  # int64, barriers in the level (for failure analysis)
+    start_blocked: torch.Tensor | None = None  # bool, a barrier across the start line (sim.levels.start_line_blocked)
 
     def to_rows(self) -> list[dict]:
-        bars = self.barriers.tolist() if self.barriers is not None else [None] * len(self.success)
+        none = [None] * len(self.success)
+        bars = self.barriers.tolist() if self.barriers is not None else none
+        blocked = self.start_blocked.tolist() if self.start_blocked is not None else none
         return [{"world": i, "success": bool(s), "steps": int(n), "final_distance": float(d), "progress": float(p),
-                 "barriers": b}
-                for i, (s, n, d, p, b) in enumerate(zip(self.success.tolist(), self.steps.tolist(),
-                                                        self.final_distance.tolist(), self.progress.tolist(), bars))]
+                 "barriers": b, "start_blocked": k}
+                for i, (s, n, d, p, b, k) in enumerate(zip(self.success.tolist(), self.steps.tolist(),
+                                                           self.final_distance.tolist(), self.progress.tolist(), bars,
+                                                           blocked))]
 
 
 def summarize(ep: Episodes, max_steps: int) -> dict:
@@ -64,12 +69,17 @@ def summarize(ep: Episodes, max_steps: int) -> dict:
         **({"by_barriers": {str(b): {"episodes": int((ep.barriers == b).sum()),
                                      "success_rate": float(ep.success[ep.barriers == b].float().mean())}
                             for b in sorted(set(ep.barriers.tolist()))}} if ep.barriers is not None else {}),
+        **({"by_start_line": {name: {"episodes": int(sel.sum()), "success_rate": float(ep.success[sel].float().mean())}
+                              for name, sel in (("open", ~ep.start_blocked), ("blocked", ep.start_blocked))
+                              if sel.any()}}
+           if ep.start_blocked is not None else {}),
     }
 
 
 @torch.inference_mode()
 def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | torch.device = "cpu",
-                 compile: bool = False, progress: bool = True, reset=None, active: int | None = None) -> Episodes:
+                 compile: bool = False, progress: bool = True, reset=None, active: int | None = None,
+                 watch=None) -> Episodes:
     """Play one episode in each of ``episodes`` parallel worlds (sim already set to the
     evaluation levels, team size and conditions).
 
@@ -81,6 +91,8 @@ def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | to
         active: play with only the first ``active`` of the sim's ant slots (the rest masked
             out): one compiled step then serves every team size up to sim.num_ants. The
             active ants start where a sim of ``active`` slots puts them (same level draws).
+        watch: called as watch(t, state) before step t (0-based), if given: a hook for
+            analyses of the state (scripts/failures.py).
     """
     env = HiveEnv(sim, episodes, device=device, compile=compile)
     if active is not None:
@@ -90,6 +102,7 @@ def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | to
     n, T = episodes, sim.max_steps
     start_dist = env.sim.state.level.start_dist.clone()
     barriers = env.sim.state.level.poly_active[1 + sim.num_cubes:].sum(0)
+    start_blocked = start_line_blocked(sim, env.sim.state.level)
     open_ = torch.ones(n, dtype=torch.bool, device=env.device)  # first episode still running
     success = torch.zeros(n, dtype=torch.bool, device=env.device)
     steps = torch.full((n,), T, dtype=torch.long, device=env.device)
@@ -97,7 +110,9 @@ def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | to
     reset = reset or (lambda done=None: None)
     reset()
     obs = env.get_observations()
-    for _ in tqdm(range(T), desc=f"eval {n} episodes x {sim.num_ants} ants", disable=not progress, unit="step"):
+    for t in tqdm(range(T), desc=f"eval {n} episodes x {sim.num_ants} ants", disable=not progress, unit="step"):
+        if watch is not None:
+            watch(t, env.sim.state)
         out = env.sim.step(policy(obs, env.sim.state))
         obs = env.get_observations()
         ended = open_ & out.done
@@ -107,18 +122,18 @@ def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | to
         open_ &= ~out.done
         reset(out.done)
     return Episodes(success=success.cpu(), steps=steps.cpu(), final_distance=(start_dist * (1 - prog)).cpu(),
-                    progress=prog.cpu(), barriers=barriers.cpu())
+                    progress=prog.cpu(), barriers=barriers.cpu(), start_blocked=start_blocked.cpu())
 
 
 def evaluation_config(trained: SimConfig, num_ants: int, seed: int, barriers: int | None = None,
                       min_barriers: int | None = None, cubes: int | None = None) -> SimConfig:
     """The world an evaluation plays: the trained world with ``num_ants`` ants, all active,
-    on the held-out levels of ``seed``, always at the paper's difficulty (no curriculum) and
-    with the paper's straight-line progress;
+    on the held-out levels of ``seed``, always at the paper's difficulty (no curriculum, no
+    extra blocking barriers) and with the paper's straight-line progress;
     optionally with other barrier or cube counts (generalisation probes)."""
     changes = {"num_ants": num_ants, "min_active_ants": None, "seed": eval_level_seed(seed),
                "goal_distance_scale": 1.0, "ant_spawn_radius": None,
-               "progress_distance": "straight"}
+               "progress_distance": "straight", "blocking_barrier": 0.0}
     if barriers is not None:
         changes.update(max_barriers=barriers, min_barriers=min(trained.min_barriers, barriers))
     if min_barriers is not None:

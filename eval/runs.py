@@ -40,6 +40,7 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "worlds": cfg.get("worlds"),
         "curriculum_start": cfg.get("curriculum", {}).get("start"),
         "progress_distance": cfg.get("sim", {}).get("progress_distance"),
+        "blocking_barrier": cfg.get("sim", {}).get("blocking_barrier"),
         "steps_per_env": cfg.get("ppo", {}).get("steps_per_env"),
         "iterations": end["iteration"] + 1,
         "planned_iterations": cfg.get("iterations"),
@@ -74,6 +75,8 @@ def runs_markdown(summaries: list[dict]) -> str:
             model += ", no curriculum"
         if s.get("progress_distance") == "path":
             model += ", path progress"
+        if s.get("blocking_barrier"):
+            model += f", blocking barrier {s['blocking_barrier']:g}"
         its = f"{s['iterations']:,}" + (f" / {s['planned_iterations']:,}" if s["planned_iterations"] else "")
         full = "never" if s["full_levels_at_env_steps"] is None else f"{s['full_levels_at_env_steps'] / 1e6:.1f}M"
         batch = "-" if s.get("worlds") is None else f"{s['worlds']} x {s['steps_per_env']}"

@@ -16,8 +16,10 @@ together ended at least `min_episodes` episodes (a sliding window: how the team 
 not while it was still learning), if the training success rate is at least `promote_at`,
 s rises by `step` (to at most 1) and the window starts empty again. Episodes that end in the
 first `settle` iterations after a rise are not counted: they may have begun at the old
-stage (`settle` = ceil(max_steps / steps_per_env): the longest episode). Evaluation never
-uses the curriculum: it always plays the paper's levels.
+stage (`settle` = ceil(max_steps / steps_per_env): the longest episode). Below s = 1 the
+levels also draw no extra blocking barriers (`SimConfig.blocking_barrier` applies on the
+paper's levels only: from the first stage on, it stalled the curriculum, README). Evaluation
+never uses the curriculum: it always plays the paper's levels.
 """
 
 from __future__ import annotations
@@ -79,11 +81,12 @@ class Curriculum:
     def knobs(self, arena_half: float) -> dict:
         """The SimConfig fields of the current stage (`sim.world.Sim.set_curriculum`'s arguments)."""
         if self.stage >= 1:
-            return {"goal_distance_scale": 1.0, "ant_spawn_radius": None}
+            return {"goal_distance_scale": 1.0, "ant_spawn_radius": None, "blocking_barrier": None}
         full = 2 * math.sqrt(2) * arena_half  # the arena's diagonal: anywhere
         frac = (self.stage - self.cfg.start) / (1 - self.cfg.start)
         return {"goal_distance_scale": self.stage,
-                "ant_spawn_radius": self.cfg.spawn_radius * (full / self.cfg.spawn_radius) ** frac}
+                "ant_spawn_radius": self.cfg.spawn_radius * (full / self.cfg.spawn_radius) ** frac,
+                "blocking_barrier": 0.0}
 
     def update(self, episodes: int, successes: int) -> bool:
         """Count one iteration's ended episodes; True when the stage rose."""

@@ -95,6 +95,14 @@ class SimConfig:
     """Curriculum knob, ours: ants spawn in cells within this distance of the MacGuffin's
     centre while such cells are free (then further out); None: anywhere, as the paper.
     Evaluation always uses None."""
+    blocking_barrier: float = 0.0
+    """Training knob, ours: the chance that a level's first barrier is drawn across the
+    MacGuffin's straight line to the goal (each candidate crosses the line at a random point
+    of its middle 60%, at a random point along the barrier), so that it must be carried round;
+    such a level then has at least one barrier. Every placement rule still holds: when none of
+    these candidates passes them, the slot takes the paper's candidates and count. 0: the
+    paper's levels (about 37% of them have a barrier across the start line). The curriculum
+    (ppo.curriculum) holds it at 0 below its last stage; evaluation always uses 0."""
     spawn_clearance: float = 0.3
     """Least gap between an ant or cube and anything at spawn; cubes also keep this gap
     to the goal square so a level never starts with the goal blocked."""
@@ -235,6 +243,8 @@ def _check(cfg: SimConfig) -> None:
          "goal_distance_scale", "it must be a number in [0.2, 1] (below 0.2 the goal could overlap the MacGuffin)")
     need(cfg.ant_spawn_radius is None or (isinstance(cfg.ant_spawn_radius, (int, float))
                                           and cfg.ant_spawn_radius > 0), "ant_spawn_radius", "it must be None or a number > 0")
+    need(isinstance(cfg.blocking_barrier, (int, float)) and 0 <= cfg.blocking_barrier <= 1, "blocking_barrier",
+         "it must be a number in [0, 1]")
     need(cfg.progress_distance in ("straight", "path"), "progress_distance", 'it must be "straight" or "path"')
     need(isinstance(cfg.path_clearance, (int, float)) and 0 <= cfg.path_clearance < cfg.arena_half / 2, "path_clearance",
          "it must be a number in [0, arena_half / 2)")

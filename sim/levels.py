@@ -18,7 +18,7 @@ from sim.config import SimConfig, ant_spawn_cell
 from sim.state import Level
 
 # Streams of random draws, one name each (the values only need to differ).
-_SIDE, _MG, _GOAL, _NBAR, _BAR, _CUBE_CELL, _CUBE_SIZE, _CUBE_ANGLE, _ANT_CELL, _ANT_ANGLE, _TEAM = range(11)
+_SIDE, _MG, _GOAL, _NBAR, _BAR, _CUBE_CELL, _CUBE_SIZE, _CUBE_ANGLE, _ANT_CELL, _ANT_ANGLE, _TEAM, _BLOCK = range(12)
 
 # Unit vectors towards each border wall: left, right, bottom, top.
 _WALL_DIR = ((-1.0, 0.0), (1.0, 0.0), (0.0, -1.0), (0.0, 1.0))
@@ -134,6 +134,16 @@ def path_fields(cfg: SimConfig, mg_pos: Tensor, goal_pos: Tensor, bar_pos: Tenso
                 path_node_dist=node_dist)
 
 
+def start_line_blocked(cfg: SimConfig, level: Level) -> Tensor:
+    """Whether a barrier stands across the MacGuffin's straight line from its start to the
+    goal: the line crosses a barrier grown by cfg.path_clearance (`sim.path.octagons`), so
+    the MacGuffin's centre cannot follow it. For failure analysis and tests. Shape: (B,), bool."""
+    K0 = 1 + cfg.num_cubes
+    half = level.poly_local[:, K0:].abs().amax(dim=2)  # (2, M, B): axis-aligned barriers
+    offset = path.octagons(half, level.poly_active[K0:], cfg.path_clearance)
+    return path.blocked(level.poly_pos[:, 0], level.goal_pos, level.poly_pos[:, K0:], offset)
+
+
 def spin_friction(cfg: SimConfig, inertia_per_mass: Tensor) -> Tensor:
     """Angular deceleration from ground friction, rad/s^2: torque mu g m r_f over I, with r_f
     the footprint's mean radius, taken as (2/3) sqrt(2 I / m) (exact for a disc, 0.6% off
@@ -159,13 +169,21 @@ def _take(x: Tensor, idx: Tensor) -> Tensor:
 
 
 def _barriers(cfg, draw, mg_pos, mg_half, goal_pos, goal_half):
-    """0..max_barriers axis-aligned walls by rejection sampling, 30 tries each, in order."""
+    """0..max_barriers axis-aligned walls by rejection sampling, 30 tries each, in order.
+
+    With `cfg.blocking_barrier`, the first slot of a world whose draw says so tries its
+    candidates across the start line first (`_blocking_candidates`) and is then placed even
+    if the world asked for no barrier; where none of them passes the rules, it falls back to
+    the paper's candidates and count. The other worlds draw exactly the paper's barriers."""
     dev, B, L, T, M = mg_pos.device, mg_pos.shape[1], cfg.arena_half, cfg.barrier_tries, cfg.max_barriers
     want = cfg.min_barriers + (draw(_NBAR, 1)[0] * (M - cfg.min_barriers + 1)).long()  # (B,)
     pos = torch.zeros(2, M, B, device=dev)
     half = torch.zeros(2, M, B, device=dev)
     active = torch.zeros(M, B, dtype=torch.bool, device=dev)
     u = draw(_BAR, 4 * T * max(M, 1)).view(max(M, 1), 4, T, B)
+    block = None
+    if cfg.blocking_barrier > 0 and M > 0:  # a config constant: the paper's levels draw nothing more
+        block, c_block, h_block = _blocking_candidates(cfg, draw, mg_pos, goal_pos)
     for m in range(M):  # a fixed count of slots; each sees the ones placed before it
         horizontal = u[m, 0] < 0.5  # (T, B)
         length = cfg.barrier_length_min + (cfg.barrier_length_max - cfg.barrier_length_min) * u[m, 1]
@@ -173,15 +191,49 @@ def _barriers(cfg, draw, mg_pos, mg_half, goal_pos, goal_half):
         hy = torch.where(horizontal, cfg.barrier_thickness / 2, length / 2)
         c = torch.stack([(L - hx) * (2 * u[m, 2] - 1), (L - hy) * (2 * u[m, 3] - 1)])  # (2, T, B)
         h = torch.stack([hx, hy])
+        blocking = m == 0 and block is not None
+        if blocking:  # the blocking candidates first, then the paper's
+            c, h = torch.cat([c_block, c], dim=1), torch.cat([h_block, h], dim=1)  # (2, 2T, B)
         ok = geometry.aabb_gap(c, h, mg_pos[:, None], mg_half[:, None]) >= cfg.barrier_clear_macguffin
         ok &= geometry.aabb_gap(c, h, goal_pos[:, None], goal_half[:, None]) >= cfg.barrier_clear_goal
         if m > 0:
             gap = geometry.aabb_gap(c[:, :, None], h[:, :, None], pos[:, None, :m], half[:, None, :m])  # (T, m, B)
             ok &= ((gap >= cfg.barrier_clear_barrier) | ~active[None, :m]).all(dim=1)
+        if blocking:
+            ok[:T] &= block[None]
         idx, found = _first_valid(ok)
+        if blocking:
+            across = found & (idx < T)  # (B,) placed across the start line
+            idx = torch.where(found, idx, T)  # none valid: the paper's first candidate, as without the knob
+            want = torch.where(across, want.clamp(min=1), want)
         pos[:, m], half[:, m] = _take(c, idx), _take(h, idx)
         active[m] = found & (m < want)
     return pos, half, active
+
+
+def _blocking_candidates(cfg, draw, mg_pos, goal_pos):
+    """Barrier candidates across the MacGuffin's straight line to the goal (`blocking_barrier`).
+
+    Each crosses the line at a point of its middle 60%, square to the line's main axis
+    (horizontal when the goal lies above or below), at a uniform point along its own length;
+    lengths as the paper's. Returns:
+        which worlds block (B,) bool, centres and half-extents (2, T, B) each.
+    """
+    T = cfg.barrier_tries
+    ub = draw(_BLOCK, 1 + 3 * T)
+    block = ub[0] < cfg.blocking_barrier  # (B,)
+    t, lu, su = 0.2 + 0.6 * ub[1:1 + T], ub[1 + T:1 + 2 * T], ub[1 + 2 * T:]  # (T, B) each
+    line = goal_pos - mg_pos  # (2, B)
+    horizontal = (line[1].abs() >= line[0].abs())[None]  # (1, B): the barrier lies across the line
+    length = cfg.barrier_length_min + (cfg.barrier_length_max - cfg.barrier_length_min) * lu
+    shift = (su - 0.5) * length  # where along the barrier the line crosses it
+    cross = mg_pos[:, None] + t[None] * line[:, None]  # (2, T, B)
+    hx = torch.where(horizontal, length / 2, cfg.barrier_thickness / 2)
+    hy = torch.where(horizontal, cfg.barrier_thickness / 2, length / 2)
+    h = torch.stack([hx, hy])
+    c = cross + torch.stack([torch.where(horizontal, shift, 0.0), torch.where(horizontal, 0.0, shift)])
+    c = torch.maximum(torch.minimum(c, cfg.arena_half - h), h - cfg.arena_half)  # inside the arena
+    return block, c, h
 
 
 def _random_cells(key: Tensor, G: int, cell: float, L: float, jitter: float, n: int, near: Tensor | None = None,

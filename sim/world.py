@@ -163,11 +163,14 @@ class Sim:
         # level refresh at 4096 worlds took 176 -> 129 ms (one-off, the same process).
         return levels.generate(self.level_cfg, self.world_id, episode, compiled=self.compiled)
 
-    def set_curriculum(self, goal_distance_scale: float = 1.0, ant_spawn_radius: float | None = None) -> None:
+    def set_curriculum(self, goal_distance_scale: float = 1.0, ant_spawn_radius: float | None = None,
+                       blocking_barrier: float | None = None) -> None:
         """Draw the following levels with the curriculum's knobs (the `SimConfig` fields of
-        those names); the episodes running now keep theirs. Only level generation reads
-        them: the compiled step is untouched."""
-        self.level_cfg = self.cfg.replace(goal_distance_scale=goal_distance_scale, ant_spawn_radius=ant_spawn_radius)
+        those names; blocking_barrier None: as configured); the episodes running now keep
+        theirs. Only level generation reads them: the compiled step is untouched."""
+        block = self.cfg.blocking_barrier if blocking_barrier is None else blocking_barrier
+        self.level_cfg = self.cfg.replace(goal_distance_scale=goal_distance_scale, ant_spawn_radius=ant_spawn_radius,
+                                          blocking_barrier=block)
         self._refresh_next_levels()
 
     @torch.no_grad()

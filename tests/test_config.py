@@ -19,6 +19,7 @@ from sim.world import Sim
     ({"contact_pairs": 0}, "contact_pairs"),
     ({"contact_pairs": 2.5}, "contact_pairs"),
     ({"ground_friction": -1.0}, "ground_friction"),
+    ({"blocking_barrier": 1.5}, "blocking_barrier"),
 ])
 def test_bad_value_names_the_field(changes, field):
     with pytest.raises(ConfigError) as err:

@@ -80,11 +80,23 @@ def test_episodes_ending_just_after_a_rise_are_not_counted():
 
 def test_knobs_go_from_the_start_to_the_papers_levels():
     c = Curriculum(CurriculumConfig(start=0.3, spawn_radius=5.0))
-    assert c.knobs(20.0) == {"goal_distance_scale": 0.3, "ant_spawn_radius": 5.0}
+    assert c.knobs(20.0) == {"goal_distance_scale": 0.3, "ant_spawn_radius": 5.0, "blocking_barrier": 0.0}
     c.stage = 0.65  # half way: the geometric mean of 5 and the diagonal
     assert c.knobs(20.0)["ant_spawn_radius"] == pytest.approx(math.sqrt(5.0 * 40 * math.sqrt(2)))
+    c.stage = 1.0  # the paper's levels, with the blocking barriers as configured
+    assert c.knobs(20.0) == {"goal_distance_scale": 1.0, "ant_spawn_radius": None, "blocking_barrier": None}
+
+
+def test_blocking_barriers_wait_for_the_papers_levels():
+    cfg = SimConfig(blocking_barrier=1.0)
+    sim = Sim(cfg, 256)
+    c = Curriculum(CurriculumConfig(start=0.9))
+    sim.set_curriculum(**c.knobs(cfg.arena_half))  # stage 0.9: none
+    assert sim.level_cfg.blocking_barrier == 0.0
     c.stage = 1.0
-    assert c.knobs(20.0) == {"goal_distance_scale": 1.0, "ant_spawn_radius": None}
+    sim.set_curriculum(**c.knobs(cfg.arena_half))
+    assert sim.level_cfg == cfg  # the paper's distance and spawn, and every level blocked
+    assert levels.start_line_blocked(cfg, sim.state.next_level).all()
 
 
 @pytest.mark.parametrize("field,value", [("start", 0.1), ("step", 0.0), ("promote_at", 1.5), ("min_episodes", 0),
@@ -112,9 +124,9 @@ def make_next(cfg):
 
 
 def test_evaluation_always_plays_the_papers_levels():
-    trained = SimConfig(goal_distance_scale=0.3, ant_spawn_radius=5.0, min_active_ants=2)
+    trained = SimConfig(goal_distance_scale=0.3, ant_spawn_radius=5.0, min_active_ants=2, blocking_barrier=0.5)
     ev = evaluation_config(trained, 8, seed=5)
-    assert ev.goal_distance_scale == 1.0 and ev.ant_spawn_radius is None
+    assert ev.goal_distance_scale == 1.0 and ev.ant_spawn_radius is None and ev.blocking_barrier == 0.0
     assert ev.num_ants == 8 and ev.min_active_ants is None and ev.seed == 1_000_005
 
 

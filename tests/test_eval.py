@@ -28,9 +28,15 @@ def test_summary_of_hand_made_episodes():
     assert s["avg_time_left"] == pytest.approx((0.8 + 0.4) / 2)  # over successful episodes only
     assert s["mean_final_distance"] == pytest.approx(7.875) and s["mean_progress"] == pytest.approx(0.6)
     assert "by_barriers" not in s
-    split = summarize(Episodes(ep.success, ep.steps, ep.final_distance, ep.progress, torch.tensor([0, 2, 2, 2])), 1000)
+    split = summarize(Episodes(ep.success, ep.steps, ep.final_distance, ep.progress, torch.tensor([0, 2, 2, 2]),
+                               torch.tensor([False, True, False, False])), 1000)
     assert split["by_barriers"] == {"0": {"episodes": 1, "success_rate": 1.0},
                                     "2": {"episodes": 3, "success_rate": pytest.approx(1 / 3)}}
+    assert split["by_start_line"] == {"open": {"episodes": 3, "success_rate": pytest.approx(2 / 3)},
+                                      "blocked": {"episodes": 1, "success_rate": 0.0}}
+    assert "by_start_line" not in s
+    open_only = Episodes(ep.success, ep.steps, ep.final_distance, ep.progress, start_blocked=torch.zeros(4, dtype=torch.bool))
+    assert summarize(open_only, 1000)["by_start_line"] == {"open": {"episodes": 4, "success_rate": 0.5}}
     none = Episodes(success=torch.zeros(2, dtype=torch.bool), steps=torch.full((2,), 1000),
                     final_distance=torch.ones(2), progress=torch.zeros(2))
     assert summarize(none, 1000)["avg_time_left"] == 0.0
