@@ -23,9 +23,9 @@ import torch
 from eval.policies import actor_policy
 from eval.protocol import evaluation_config, run_episodes
 from ppo.checkpoint import load_policy
-from sim import geometry, path
+from sim import geometry
 from sim.env import HiveEnv
-from sim.levels import start_line_blocked
+from sim.levels import start_line_crossings
 
 LENGTH_BINS = (5, 10, 15, 20, 25, 30.01)  # barrier lengths, the paper's U(5, 30)
 LOOK_BACK = 300  # steps over which "static" is judged
@@ -40,9 +40,7 @@ def breakdown(ckpt: str, ants: int, episodes: int, seed: int, compile: bool = Tr
     level = HiveEnv(cfg, episodes).sim.state.level  # the levels run_episodes will play (a pure function of ids)
     K0 = 1 + cfg.num_cubes
     bar_pos, bar_half, bar_on = level.poly_pos[:, K0:], level.poly_local[:, K0:].abs().amax(2), level.poly_active[K0:]
-    offset = path.octagons(bar_half, bar_on, cfg.path_clearance)
-    crosses = torch.stack([path.blocked(level.poly_pos[:, 0], level.goal_pos, bar_pos[:, k:k + 1], offset[k:k + 1])
-                           for k in range(cfg.max_barriers)])  # (M, B): barrier k crosses the start line
+    crosses = start_line_crossings(cfg, level)  # (M, B)
     block_len = torch.where(crosses, 2 * bar_half.amax(0), 0.0).amax(0)  # (B,) the longest one across it
 
     snap = {}
@@ -54,7 +52,7 @@ def breakdown(ckpt: str, ants: int, episodes: int, seed: int, compile: bool = Tr
     ep = run_episodes(actor_policy(actor), cfg, episodes, compile=compile, progress=False, reset=actor.reset,
                       watch=watch)
     success, blocked = ep.success, ep.start_blocked
-    assert torch.equal(blocked, start_line_blocked(cfg, level))
+    assert torch.equal(blocked, crosses.any(0))  # the same levels
     mg, rot, ant_pos, active = snap[T - 1]
     reach = cfg.macguffin_size / 2 * (rot[0].abs() + rot[1].abs())  # (B,) half side of its bounding box
     wall_gap = cfg.arena_half - mg.abs().amax(0) - reach

@@ -134,14 +134,21 @@ def path_fields(cfg: SimConfig, mg_pos: Tensor, goal_pos: Tensor, bar_pos: Tenso
                 path_node_dist=node_dist)
 
 
-def start_line_blocked(cfg: SimConfig, level: Level) -> Tensor:
-    """Whether a barrier stands across the MacGuffin's straight line from its start to the
-    goal: the line crosses a barrier grown by cfg.path_clearance (`sim.path.octagons`), so
-    the MacGuffin's centre cannot follow it. For failure analysis and tests. Shape: (B,), bool."""
+def start_line_crossings(cfg: SimConfig, level: Level) -> Tensor:
+    """Which barriers stand across the MacGuffin's straight line from its start to the goal:
+    the line crosses the barrier grown by cfg.path_clearance (`sim.path.octagons`), so the
+    MacGuffin's centre cannot follow it. For failure analysis and tests. Shape: (M, B), bool."""
     K0 = 1 + cfg.num_cubes
     half = level.poly_local[:, K0:].abs().amax(dim=2)  # (2, M, B): axis-aligned barriers
-    offset = path.octagons(half, level.poly_active[K0:], cfg.path_clearance)
-    return path.blocked(level.poly_pos[:, 0], level.goal_pos, level.poly_pos[:, K0:], offset)
+    offset = path.octagons(half, level.poly_active[K0:], cfg.path_clearance)  # (M, 8, B)
+    mg, goal, centre = level.poly_pos[:, 0], level.goal_pos, level.poly_pos[:, K0:]
+    rows = [path.blocked(mg, goal, centre[:, k:k + 1], offset[k:k + 1]) for k in range(cfg.max_barriers)]
+    return torch.stack(rows) if rows else torch.zeros(0, mg.shape[-1], dtype=torch.bool, device=mg.device)
+
+
+def start_line_blocked(cfg: SimConfig, level: Level) -> Tensor:
+    """Whether any barrier stands across the start line (`start_line_crossings`). Shape: (B,), bool."""
+    return start_line_crossings(cfg, level).any(dim=0)
 
 
 def spin_friction(cfg: SimConfig, inertia_per_mass: Tensor) -> Tensor:

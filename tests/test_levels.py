@@ -1,7 +1,5 @@
 """Level generation: every placement rule of REFERENCE.md, over many seeds; determinism."""
 
-import dataclasses
-
 import torch
 
 from sim import geometry, levels, physics, rng
@@ -184,9 +182,7 @@ def test_blocking_barrier_falls_back_to_the_papers_barriers_where_none_fits():
     paper, block = make(near), make(near.replace(blocking_barrier=1.0))
     check_barrier_rules(near, block)
     K0 = 1 + CFG.num_cubes
-    first = dataclasses.replace(block, poly_active=block.poly_active.clone())
-    first.poly_active[K0 + 1:] = False  # the first barrier alone
-    across = levels.start_line_blocked(near, first)
+    across = levels.start_line_crossings(near, block)[0]  # the first barrier crosses the start line
     assert 0.05 < across.float().mean() < 0.3
     assert block.poly_active[K0][across].all()
     kept = ~across
@@ -203,3 +199,6 @@ def test_start_line_blocked_agrees_with_a_sampled_check():
     assert 0.3 < exact.float().mean() < 0.45
     assert (exact == sampled).float().mean() > 0.97
     assert not (exact & ~sampled).any()  # the octagon lies inside the rectangle
+    assert torch.equal(levels.start_line_crossings(CFG, lv).any(0), exact)
+    none = CFG.replace(max_barriers=0)
+    assert levels.start_line_crossings(none, make(none)).shape == (0, B)
