@@ -1,12 +1,14 @@
 """A/B of the compiled env step against another commit's, interleaved in one process.
 
-    python scripts/ab_step.py --rev HEAD~1 [--worlds 4096] [--ants 5] [--blocks 8] [--steps 32]
+    python scripts/ab_step.py --rev HEAD~1 [--worlds 4096] [--ants 5] [--blocks 8] [--steps 32] [--part lidar]
 
 The machine's speed drifts by 2-3x within minutes, so timings from separate runs do not
 compare. This script extracts `sim/` of commit REV (git archive) into a temporary folder as
 the package `sim_rev`, builds one compiled `Sim` from each version on the same seed, and
 times them in alternating blocks of `--steps` steps (32: one level refresh per block).
 Both see the same drift; the ratio of each pair of neighbouring blocks is the figure.
+`--part lidar` times each version's compiled `lidar.lidar` alone instead, on its own Sim's
+state after the warm-up steps (the two states start from the same levels and actions).
 """
 
 from __future__ import annotations
@@ -39,16 +41,29 @@ def extract_sim(rev: str, dest: str) -> None:
             open(path, "w").write(re.sub(r"\b(from|import) sim\b", r"\1 sim_rev", src))
 
 
-def time_blocks(sims: dict, action, blocks: int, steps: int) -> dict[str, list[float]]:
-    """ms per step of each sim, block by block, the sims alternating."""
-    out = {k: [] for k in sims}
+def time_blocks(calls: dict, blocks: int, steps: int) -> dict[str, list[float]]:
+    """ms per call of each function, block by block, the functions alternating."""
+    out = {k: [] for k in calls}
     for _ in range(blocks):
-        for k, s in sims.items():
+        for k, f in calls.items():
             t = time.perf_counter()
             for _ in range(steps):
-                s.step(action)
+                f()
             out[k].append((time.perf_counter() - t) / steps * 1e3)
     return out
+
+
+def lidar_call(pkg: str, sim):
+    """A compiled call of version `pkg`'s LiDAR on `sim`'s current state."""
+    import torch
+    lidar, physics = importlib.import_module(f"{pkg}.lidar"), importlib.import_module(f"{pkg}.physics")
+    fn = torch.compile(lambda st: lidar.lidar(sim.cfg, st, physics.polygon_geometry(st)), dynamic=False)
+    st = sim.state
+
+    def call():
+        with torch.no_grad():
+            fn(st)
+    return call
 
 
 def main() -> None:
@@ -58,6 +73,7 @@ def main() -> None:
     p.add_argument("--ants", type=int, default=5)
     p.add_argument("--blocks", type=int, default=8)
     p.add_argument("--steps", type=int, default=32)
+    p.add_argument("--part", choices=["step", "lidar"], default="step", help="what to time: the whole step or the LiDAR alone")
     a = p.parse_args()
     import torch
 
@@ -75,16 +91,23 @@ def main() -> None:
         for s in sims.values():  # compile both (inductor's disk cache makes a rerun quick)
             for _ in range(3):
                 s.step(action)
+        if a.part == "step":
+            calls = {k: (lambda s=s: s.step(action)) for k, s in sims.items()}
+        else:
+            calls = {k: lidar_call(versions[k], s) for k, s in sims.items()}
+            for f in calls.values():
+                f()
         print(f"compiled in {time.perf_counter() - t:.0f} s", flush=True)
-        res = time_blocks(sims, action, a.blocks, a.steps)
+        res = time_blocks(calls, a.blocks, a.steps)
     old, new = res[a.rev], res["working tree"]
     for label, v in res.items():
-        print(f"{label:>14}: ms per step by block: " + " ".join(f"{x:.1f}" for x in v))
+        print(f"{label:>14}: ms per {a.part} by block: " + " ".join(f"{x:.1f}" for x in v))
     ratios = sorted(o / n for o, n in zip(old, new))
     print(f"{a.rev} / working tree, block pairs: min {ratios[0]:.2f}, median {ratios[len(ratios) // 2]:.2f}, "
           f"max {ratios[-1]:.2f}")
     for label, v in res.items():
-        print(f"{label:>14}: best block {min(v):.1f} ms per step = {a.worlds / min(v) * 1e3:,.0f} env-steps/s")
+        rate = f" = {a.worlds / min(v) * 1e3:,.0f} env-steps/s" if a.part == "step" else ""
+        print(f"{label:>14}: best block {min(v):.1f} ms per {a.part}{rate}")
 
 
 if __name__ == "__main__":

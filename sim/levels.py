@@ -130,8 +130,11 @@ def path_fields(cfg: SimConfig, mg_pos: Tensor, goal_pos: Tensor, bar_pos: Tenso
     node = path.vertices(bar_pos, offset)
     node_dist = path.vertex_distances(bar_pos, offset, node, goal_pos, cfg.arena_half, cfg.path_clearance)
     start = path.distance(mg_pos, goal_pos, bar_pos, offset, node, node_dist)
-    return dict(start_dist=start, path_centre=bar_pos.contiguous(), path_offset=offset, path_node=node,
-                path_node_dist=node_dist)
+    out = dict(start_dist=start, path_centre=bar_pos, path_offset=offset, path_node=node, path_node_dist=node_dist)
+    # Dense row-major strides, also for the zero-size fields (`contiguous` keeps a slice's):
+    # the compiled step's outputs have them, and a stride differing from the first state's
+    # made torch.compile recompile each step function on its guards.
+    return {k: v.clone(memory_format=torch.contiguous_format) for k, v in out.items()}
 
 
 def start_line_crossings(cfg: SimConfig, level: Level) -> Tensor:

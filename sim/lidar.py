@@ -2,8 +2,9 @@
 
 Rays start at the ant's centre, evenly spaced from its heading counter-clockwise, and are
 carried as unit vectors rotated by multiply-add (no trigonometry per ray). A ray meets a
-convex polygon where it is inside every edge's half-plane (the slab / Cyrus-Beck test),
-a disc where the quadratic has a root ahead, and the border where it leaves [-L, L]^2.
+convex polygon where it is inside every edge's half-plane (the Cyrus-Beck test; a box is
+two slabs in its own frame), a disc where the quadratic has a root ahead, and the border
+where it leaves [-L, L]^2.
 """
 
 from __future__ import annotations
@@ -22,25 +23,30 @@ NONE, CUBE, BORDER, BARRIER, ANT, MACGUFFIN = range(6)
 NUM_CLASSES = 6
 
 
+def ray_angles(cfg: SimConfig, device: torch.device) -> tuple[Tensor, Tensor]:
+    """cos and sin of each ray's angle off the heading, constants. Shape: (1, R, 1) each."""
+    R = cfg.lidar_rays
+    a = torch.arange(R, device=device, dtype=torch.float32) * (2 * math.pi / R)
+    return torch.cos(a)[None, :, None], torch.sin(a)[None, :, None]
+
+
 def ray_directions(cfg: SimConfig, ant_dir: Tensor) -> tuple[Tensor, Tensor]:
     """World-frame unit ray directions from headings (2, A, B). Shape: (A, R, B) each for x and y."""
-    R = cfg.lidar_rays
-    a = torch.arange(R, device=ant_dir.device, dtype=torch.float32) * (2 * math.pi / R)
-    cr, sr = torch.cos(a)[None, :, None], torch.sin(a)[None, :, None]  # (1, R, 1), constants
+    cr, sr = ray_angles(cfg, ant_dir.device)
     hc, hs = ant_dir[0][:, None], ant_dir[1][:, None]  # (A, 1, B)
     return cr * hc - sr * hs, sr * hc + cr * hs
 
 
-def _edge_planes(normal: Tensor, offset: Tensor, px: Tensor, py: Tensor, ux: Tensor, uy: Tensor):
-    """Ray parameters entering and leaving one convex polygon slot, edge plane by edge plane
-    (the Cyrus-Beck test).
+def _plane_hits(normal: Tensor, offset: Tensor, px: Tensor, py: Tensor, ux: Tensor, uy: Tensor) -> Tensor:
+    """Hit distance of every ray on one convex polygon slot, edge plane by edge plane (the
+    Cyrus-Beck test); `inf` for a miss.
 
     Args:
         normal: the slot's world-frame edge normals (2, V, B); offset: (V, B).
         px, py: ray origins (A, 1, B); ux, uy: directions (A, R, B).
 
     Returns:
-        enter, leave: (A, R, B); the ray meets the polygon iff enter <= leave and leave >= 0.
+        Shape: (A, R, B). The ray meets the polygon iff it enters before it leaves, ahead.
     """
     enter = leave = None
     for v in range(offset.shape[0]):
@@ -53,36 +59,60 @@ def _edge_planes(normal: Tensor, offset: Tensor, px: Tensor, py: Tensor, ux: Ten
         lv = torch.where(den > 0, t, math.inf)
         enter = e if enter is None else torch.maximum(enter, e)
         leave = lv if leave is None else torch.minimum(leave, lv)
-    return enter, leave
+    t = enter.clamp_min(0)
+    return torch.where(t <= leave, t, math.inf)
 
 
-def _box_slabs(normal: Tensor, offset: Tensor, px: Tensor, py: Tensor, ux: Tensor, uy: Tensor):
-    """`_edge_planes` for a box: edges v and v + 2 bound one slab {-o_{v+2} <= n_v . x <= o_v},
-    which the ray crosses between the parameters of its two faces: it enters through face
-    v + 2 where n_v . u > 0, through face v otherwise. One division per slab instead of one
-    per edge, and each per-ray product is used once (the compiled loop keeps it in a register;
-    min and max of the two products made inductor store both for every ray and slot)."""
-    enter = leave = None
-    for v in range(2):
-        n_x, n_y = normal[0, v], normal[1, v]  # (B,)
-        q = n_x * px + n_y * py  # (A, 1, B)
-        den = n_x * ux + n_y * uy  # (A, R, B)
-        inv = 1.0 / torch.where(den == 0, 1e-30, den)  # parallel: +-huge, an empty or full interval
-        near, far = -offset[v + 2] - q, offset[v] - q  # (A, 1, B), face v + 2's and face v's
-        ahead = inv > 0
-        lo, hi = torch.where(ahead, near, far) * inv, torch.where(ahead, far, near) * inv
-        enter = lo if enter is None else torch.maximum(enter, lo)
-        leave = hi if leave is None else torch.minimum(leave, hi)
-    return enter, leave
+def box_frames(st: State) -> Tensor:
+    """Every ant in every polygon slot's frame: its centre (x, y) and its heading (cos, sin).
+
+    One stacked tensor that every slot's rays read, so the compiled LiDAR stores these
+    (A, K, B) numbers once instead of recomputing them per ray (1.43x faster LiDAR than
+    recomputing, one-off A/B at 4096 worlds).
+
+    Returns:
+        Shape: (4, A, K, B).
+    """
+    c, s = st.poly_rot[0][None], st.poly_rot[1][None]  # (1, K, B)
+    dx = st.ant_pos[0][:, None] - st.poly_pos[0][None]  # (A, K, B)
+    dy = st.ant_pos[1][:, None] - st.poly_pos[1][None]
+    hc, hs = st.ant_dir[0][:, None], st.ant_dir[1][:, None]
+    return torch.stack([c * dx + s * dy, c * dy - s * dx, c * hc + s * hs, c * hs - s * hc])
 
 
-def polygon_hits(cfg: SimConfig, st: State, g: Geometry, k: int, ux: Tensor, uy: Tensor) -> Tensor:
-    """Hit distance of every ray on polygon slot k, `inf` for a miss. Shape: (A, R, B)."""
-    crossing = _box_slabs if boxes_only(cfg) else _edge_planes
-    px, py = st.ant_pos[0][:, None], st.ant_pos[1][:, None]  # (A, 1, B)
-    enter, leave = crossing(g.normal[:, k], g.offset[k], px, py, ux, uy)
-    hit = (enter <= leave) & (leave >= 0) & st.level.poly_active[k]
-    return torch.where(hit, enter.clamp_min(0), math.inf)
+def _box_hits(st: State, frames: Tensor, k: int, cr: Tensor, sr: Tensor) -> Tensor:
+    """`_plane_hits` for a box slot, in the box's frame: each axis is one slab |x| <= half
+    extent, which the ray crosses in an interval centred at -origin / direction, half as
+    wide as half extent / |direction| (one division per slab, no choice of near and far face).
+
+    Args:
+        frames: `box_frames`, (4, A, K, B).
+        cr, sr: `ray_angles`, (1, R, 1).
+
+    Returns:
+        Shape: (A, R, B), `inf` for a miss.
+    """
+    hx, hy = st.level.poly_local[0, k, 2], st.level.poly_local[1, k, 2]  # (+w, +h) at vertex 2
+    ox, oy, rc, rs = (frames[i, :, k, None] for i in range(4))  # (A, 1, B)
+    ux, uy = cr * rc - sr * rs, sr * rc + cr * rs  # (A, R, B) the rays in the box's frame
+    ix = 1.0 / torch.where(ux == 0, 1e-30, ux)  # parallel: +-huge, an empty or a full slab
+    iy = 1.0 / torch.where(uy == 0, 1e-30, uy)
+    mx, wx = -ox * ix, hx * ix.abs()
+    my, wy = -oy * iy, hy * iy.abs()
+    enter = torch.maximum(mx - wx, my - wy).clamp_min(0)
+    return torch.where(enter <= torch.minimum(mx + wx, my + wy), enter, math.inf)
+
+
+def polygon_hits(cfg: SimConfig, st: State, g: Geometry, k: int, ux: Tensor, uy: Tensor,
+                 frames: Tensor | None = None) -> Tensor:
+    """Hit distance of every ray on polygon slot k, `inf` for a miss or an empty slot.
+    frames: `box_frames` where every polygon is a box (None: computed here). Shape: (A, R, B)."""
+    if boxes_only(cfg):
+        d = _box_hits(st, box_frames(st) if frames is None else frames, k, *ray_angles(cfg, ux.device))
+    else:
+        px, py = st.ant_pos[0][:, None], st.ant_pos[1][:, None]  # (A, 1, B)
+        d = _plane_hits(g.normal[:, k], g.offset[k], px, py, ux, uy)
+    return torch.where(st.level.poly_active[k], d, math.inf)
 
 
 def lidar(cfg: SimConfig, st: State, g: Geometry) -> tuple[Tensor, Tensor]:
@@ -101,25 +131,27 @@ def lidar(cfg: SimConfig, st: State, g: Geometry) -> tuple[Tensor, Tensor]:
     # each at 1024 worlds, before the min over K read them back).
     N = cfg.num_cubes
     inf = torch.full_like(ux, math.inf)
-    d_mg, d_cube, d_bar = polygon_hits(cfg, st, g, 0, ux, uy), inf, inf
+    frames = box_frames(st) if boxes_only(cfg) else None
+    d_mg, d_cube, d_bar = polygon_hits(cfg, st, g, 0, ux, uy, frames), inf, inf
     for k in range(1, cfg.num_polygons):
-        d = polygon_hits(cfg, st, g, k, ux, uy)
+        d = polygon_hits(cfg, st, g, k, ux, uy, frames)
         if k <= N:
             d_cube = torch.minimum(d_cube, d)
         else:
             d_bar = torch.minimum(d_bar, d)
 
-    # Other ants j: the ray p + t u meets the disc |x - q| = r at t = b - sqrt(b^2 - c).
-    mx = px[:, None] - px[None]  # (A_j, A_i, B): other ant j minus this ant i
-    my = py[:, None] - py[None]
-    b = mx[:, :, None] * ux[None] + my[:, :, None] * uy[None]  # (A_j, A_i, R, B)
-    c = (mx * mx + my * my - cfg.ant_radius**2)[:, :, None]  # (A_j, A_i, 1, B)
-    disc = b * b - c
-    t_ant = torch.where(c < 0, 0.0, b - torch.sqrt(disc.clamp_min(0)))  # starting inside: 0
+    # Other ants: ant i against j = i + o (mod A) for each offset o (A - 1 of them, no self
+    # pairs to mask); the ray p + t u meets the disc |x - q| = r at t = b - sqrt(b^2 - c),
+    # from 0 where it starts inside. A negative root under the sqrt gives NaN: a miss.
     A = px.shape[0]
-    other = (st.ant_active[:, None] & ~torch.eye(A, dtype=torch.bool, device=px.device)[..., None])[:, :, None]
-    hit_ant = other & ((c < 0) | ((disc >= 0) & (t_ant >= 0)))
-    d_ant = torch.where(hit_ant, t_ant, math.inf).amin(dim=0)  # (A, R, B)
+    d_ant = inf
+    for o in range(1, A):  # a fixed count, unrolled in the compiled graph
+        mx, my = (torch.roll(px, -o, 0) - px)[:, None], (torch.roll(py, -o, 0) - py)[:, None]  # (A, 1, B)
+        c = mx * mx + my * my - cfg.ant_radius**2
+        b = mx * ux + my * uy  # (A, R, B)
+        t = torch.where(c < 0, 0.0, b - torch.sqrt(b * b - c))
+        other = torch.roll(st.ant_active, -o, 0)[:, None]
+        d_ant = torch.minimum(d_ant, torch.where(other & (t >= 0), t, math.inf))
 
     # Border: the ray leaves the square [-L, L]^2 through the nearer of its two walls.
     L = cfg.arena_half

@@ -87,3 +87,16 @@ def test_pure_step_function_equals_sim_step():
     ref = sim.step(a)
     assert torch.equal(out.obs, ref.obs) and torch.equal(out.reward, ref.reward)
     assert torch.equal(st2.poly_pos, sim.state.poly_pos)
+
+
+def test_state_layout_is_the_same_after_steps_and_resets():
+    """Every state tensor keeps its shape and strides across steps, resets and level refreshes
+    (zero-size fields included): torch.compile guards on strides, and a change made it
+    recompile every compiled piece of the step."""
+    from sim.state import flatten
+    for cfg in (CFG, CFG.replace(progress_distance="path")):
+        sim = Sim(cfg, 3)
+        first = [(tuple(x.shape), x.stride()) for x in flatten(sim.state)]
+        for a in actions(3, cfg.num_ants, 14):  # past an episode end (12) and two refreshes (5)
+            sim.step(a)
+        assert [(tuple(x.shape), x.stride()) for x in flatten(sim.state)] == first

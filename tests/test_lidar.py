@@ -108,8 +108,8 @@ def test_lidar_agrees_with_a_ray_march(bx, by, angle, w, h, heading):
 
 
 def test_box_slabs_equal_the_edge_planes():
-    """The boxes-only slab test gives the general edge-plane test's hit distances on whole
-    levels (rays inside, outside, grazing and parallel to faces)."""
+    """The boxes-only slab test in each box's frame gives the general edge-plane test's hit
+    distances on whole levels (rays inside, outside, grazing and parallel to faces)."""
     from sim.world import Sim
     cfg = SimConfig()
     assert lidar.boxes_only(cfg) and not lidar.boxes_only(cfg.replace(cube_sides=5))
@@ -118,11 +118,10 @@ def test_box_slabs_equal_the_edge_planes():
     g = physics.polygon_geometry(st)
     ux, uy = lidar.ray_directions(cfg, st.ant_dir)
     px, py = st.ant_pos[0][:, None], st.ant_pos[1][:, None]
-    dists = []
-    for crossing in (lidar._edge_planes, lidar._box_slabs):
-        rows = [crossing(g.normal[:, k], g.offset[k], px, py, ux, uy) for k in range(cfg.num_polygons)]
-        enter, leave = torch.stack([r[0] for r in rows]), torch.stack([r[1] for r in rows])
-        dists.append(torch.where((enter <= leave) & (leave >= 0), enter.clamp_min(0), math.inf))
-    hits = torch.isfinite(dists[0])
-    assert torch.equal(hits, torch.isfinite(dists[1])) and hits.float().mean() > 0.05
-    assert torch.allclose(dists[0][hits], dists[1][hits], atol=1e-4)
+    cr, sr = lidar.ray_angles(cfg, ux.device)
+    planes = torch.stack([lidar._plane_hits(g.normal[:, k], g.offset[k], px, py, ux, uy) for k in range(cfg.num_polygons)])
+    frames = lidar.box_frames(st)
+    boxes = torch.stack([lidar._box_hits(st, frames, k, cr, sr) for k in range(cfg.num_polygons)])
+    hits = torch.isfinite(planes)
+    assert torch.equal(hits, torch.isfinite(boxes)) and hits.float().mean() > 0.05
+    assert torch.allclose(planes[hits], boxes[hits], atol=1e-4)
