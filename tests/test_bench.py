@@ -79,3 +79,29 @@ def test_ab_script_loads_another_commits_sim_beside_ours(tmp_path):
     assert rev_world.Sim is not Sim
     if subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "sim"], cwd=root).returncode == 0:
         assert torch.equal(theirs, Sim(CFG, 4).obs)
+
+
+def test_kernel_regions_puts_a_clock_before_every_loop_nest():
+    """scripts/kernel_regions.py on an inductor-shaped module: one clock read per loop nest
+    (the first starts the clock), one report at the kernel's end, and each nest described
+    by its loop sizes and its vector lines."""
+    import importlib
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    try:
+        kr = importlib.import_module("kernel_regions")
+    finally:
+        sys.path.pop(0)
+    loop = "for(int64_t x0=static_cast<int64_t>(0L); x0<static_cast<int64_t>({}L); x0+=static_cast<int64_t>(16L))"
+    nest = "{{\n#pragma omp for\n" + loop + "\n{{\nauto tmp0 = at::vec::Vectorized<float>::loadu(in_ptr0 + x0, 16);\n" \
+           "auto tmp1 = tmp0 * tmp0;\ntmp1.store(out_ptr0 + x0);\n}}\n}}\n"
+    body = "#include <torch/csrc/inductor/cpp_prefix.h>\nvoid kernel() {\n#pragma omp parallel\n{\n" + \
+           nest.format(4096) + nest.format(12288) + "}\n    inductor_cpu_integer_div_error_flag = nullptr;\n}\n"
+    src = "k = cpp_pybinding(r'''" + body + "''')\nprint('tail')\n"
+    out, info = kr.instrument(src, calls=7)
+    assert out.count("#pragma omp barrier") == 2 and out.count("last_ = now_();") == 1
+    assert out.count("acc_[0] += t - last_") == 1 and out.count("acc_[1] += t - last_") == 1
+    assert "calls_ == 7" in out and out.endswith("''')\nprint('tail')\n")
+    assert [s.split()[0] for s in info] == ["4096", "12288"] and all("tmps    2 loads   1 stores   1" in s for s in info)
