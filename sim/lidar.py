@@ -145,7 +145,11 @@ def lidar(cfg: SimConfig, st: State, g: Geometry) -> tuple[Tensor, Tensor]:
     # from 0 where it starts inside. A negative root under the sqrt gives NaN: a miss.
     A = px.shape[0]
     d_ant = inf
-    for o in range(1, A):  # a fixed count, unrolled in the compiled graph
+    # A fixed count, unrolled in the compiled graph, each offset folding into the running
+    # minimum: the loop-free form (all offsets as windows of the ant list written twice, then
+    # a min over them) made the compiled LiDAR take 1.28x as long (scripts/ab_step.py --part
+    # lidar against the loop, median of 10 block pairs).
+    for o in range(1, A):
         mx, my = (torch.roll(px, -o, 0) - px)[:, None], (torch.roll(py, -o, 0) - py)[:, None]  # (A, 1, B)
         c = mx * mx + my * my - cfg.ant_radius**2
         b = mx * ux + my * uy  # (A, R, B)
