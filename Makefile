@@ -54,12 +54,15 @@ ITERS ?= 2000
 SEED ?= 1
 WORLDS ?= 512
 CURRICULUM ?= 0.3
+# RESUME_FLAGS go only to a resumed run: RESUME_FLAGS="--resume-bf16 False" continues a bf16 run
+# in fp32 on a CPU without AVX-512 BF16 or AMX, where bf16 runs several times slower.
+RESUME_FLAGS ?=
 RUN_FLAGS = --ants 5 --worlds $(WORLDS) --iterations $(ITERS) --width 64 --bf16 --seed $(SEED) --curriculum.start $(CURRICULUM)
 define train_run
 	@if [ ! -f logs/$(1)/latest.pt ] && [ -f results/runs/$(1)/latest.pt ]; then \
 		mkdir -p logs/$(1) && cp results/runs/$(1)/latest.pt results/runs/$(1)/metrics.jsonl logs/$(1)/ && \
 		echo "continuing $(1) from results/runs/$(1)"; fi
-	$(PY) hive.py train --run $(1) $(2) $(RUN_FLAGS) $$([ -f logs/$(1)/latest.pt ] && echo --resume)
+	$(PY) hive.py train --run $(1) $(2) $(RUN_FLAGS) $$([ -f logs/$(1)/latest.pt ] && echo --resume $(RESUME_FLAGS))
 endef
 
 train-hive: $(STAMP)

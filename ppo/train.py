@@ -53,6 +53,11 @@ class TrainArgs:
     """Where run folders go."""
     resume: bool = False
     """Continue the run from its latest.pt (configs come from the checkpoint)."""
+    resume_bf16: bool | None = None
+    """With --resume: switch bf16 autocast on (True) or off (False) from here on, instead of
+    the checkpoint's setting (None). A speed choice like --compile-networks: bf16 pays only
+    on CPUs with AVX-512 BF16 or AMX and runs several times slower elsewhere. It changes the
+    rounding of later updates, and the checkpoints record the new setting."""
     compile: bool = True
     """Compile the simulation step (about 2 min the first time on 2 cores, cached after)."""
     compile_networks: bool = False
@@ -191,7 +196,11 @@ def train(args: TrainArgs) -> Path:
         ckpt = load_checkpoint(latest)
         info = dict(ckpt["infos"]["hive"])
         configs(ckpt)  # validates what was stored
+        if args.resume_bf16 is not None:
+            info["model"] = {**info["model"], "bf16": args.resume_bf16}
     else:
+        if args.resume_bf16 is not None:
+            raise ConfigError(f"--resume-bf16 {args.resume_bf16} needs --resume: a new run takes --bf16 or --no-bf16.")
         if latest.exists():
             raise ConfigError(f"run {args.run!r} already has a checkpoint ({latest}); pass --resume to continue it "
                               f"or choose another --run.")

@@ -145,3 +145,21 @@ def test_training_stores_the_stage_and_a_resume_continues_from_it(tmp_path, monk
     train(TrainArgs(iterations=3, resume=True, **args))
     rows = [json.loads(r) for r in (tmp_path / "cur" / "metrics.jsonl").read_text().splitlines()]
     assert round(rows[-1]["curriculum_stage"], 6) == 0.7  # restored, not the start again
+
+
+def test_a_resume_can_switch_bf16_and_the_checkpoint_records_it(tmp_path):
+    args = dict(net=ModelConfig(width=16, heads=2), ants="3", worlds=4, run="p", logdir=str(tmp_path), compile=False,
+                ppo=PPOConfig(steps_per_env=2, epochs=1, minibatches=1, save_interval=1),
+                sim=SimConfig(num_cubes=1, max_barriers=1, max_steps=40))
+    bf16 = lambda: load_checkpoint(tmp_path / "p" / "latest.pt")["infos"]["hive"]["model"]["bf16"]  # noqa: E731
+    with pytest.raises(ConfigError, match="needs --resume"):
+        train(TrainArgs(iterations=1, resume_bf16=False, **args))
+    assert not (tmp_path / "p").exists()  # refused before anything was written
+    train(TrainArgs(iterations=1, **args))
+    assert bf16() is False
+    train(TrainArgs(iterations=2, resume=True, resume_bf16=True, **args))
+    assert bf16() is True
+    train(TrainArgs(iterations=3, resume=True, **args))  # no flag: the checkpoint's setting stays
+    ckpt = load_checkpoint(tmp_path / "p" / "latest.pt")
+    assert ckpt["iter"] == 2 and ckpt["infos"]["hive"]["model"]["bf16"] is True
+
