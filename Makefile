@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -67,6 +67,15 @@ endef
 
 train-hive: $(STAMP)
 	$(call train_run,hive,--model hive)
+
+# The non-recurrent run carried on past its 2,000 iterations (past the issue's 2 hours), to see
+# what more env-steps buy: a copy of results/runs/hive at iteration 2,000, continued to ITERS.
+train-hive-long: ITERS = 4000
+train-hive-long: $(STAMP)
+	@if [ ! -f logs/hive-long/latest.pt ] && [ ! -f results/runs/hive-long/latest.pt ]; then \
+		mkdir -p logs/hive-long && cp results/runs/hive/latest.pt results/runs/hive/metrics.jsonl \
+		results/runs/hive/command.txt logs/hive-long/ && echo "hive-long starts from results/runs/hive"; fi
+	$(call train_run,hive-long,--model hive)
 
 train-hive-lstm: $(STAMP)
 	$(call train_run,hive-lstm,--model hive-lstm)

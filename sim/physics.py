@@ -297,15 +297,21 @@ def pair_separation(cfg: SimConfig, st: State, g: Geometry) -> tuple[Tensor, Ten
     """
     I0, J0 = candidate_pairs(cfg)
     dev = g.verts.device
-    vx, vy = g.verts  # (K, V, B); barriers are axis-aligned, so their boxes are exact
+    cx, cy, hx, hy = bounding_boxes(g)
+    it, jt = torch.tensor(I0, device=dev), torch.tensor(J0, device=dev)
+    sep = torch.maximum((cx[it] - cx[jt]).abs() - hx[it] - hx[jt], (cy[it] - cy[jt]).abs() - hy[it] - hy[jt])
+    return torch.where(st.level.poly_active[it] & st.level.poly_active[jt], sep, math.inf), it, jt
+
+
+def bounding_boxes(g: Geometry) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Each polygon's axis-aligned bounding box: centre x, y and half extents x, y, (K, B)
+    each. Barriers are axis-aligned, so theirs are exact."""
+    vx, vy = g.verts  # (K, V, B)
     lox, hix, loy, hiy = vx[:, 0], vx[:, 0], vy[:, 0], vy[:, 0]
     for v in range(1, vx.shape[1]):
         lox, hix = torch.minimum(lox, vx[:, v]), torch.maximum(hix, vx[:, v])
         loy, hiy = torch.minimum(loy, vy[:, v]), torch.maximum(hiy, vy[:, v])
-    cx, cy, hx, hy = (lox + hix) / 2, (loy + hiy) / 2, (hix - lox) / 2, (hiy - loy) / 2  # (K, B)
-    it, jt = torch.tensor(I0, device=dev), torch.tensor(J0, device=dev)
-    sep = torch.maximum((cx[it] - cx[jt]).abs() - hx[it] - hx[jt], (cy[it] - cy[jt]).abs() - hy[it] - hy[jt])
-    return torch.where(st.level.poly_active[it] & st.level.poly_active[jt], sep, math.inf), it, jt
+    return (lox + hix) / 2, (loy + hiy) / 2, (hix - lox) / 2, (hiy - loy) / 2
 
 
 def boxes_only(cfg: SimConfig) -> bool:

@@ -105,3 +105,26 @@ def test_kernel_regions_puts_a_clock_before_every_loop_nest():
     assert out.count("acc_[0] += t - last_") == 1 and out.count("acc_[1] += t - last_") == 1
     assert "calls_ == 7" in out and out.endswith("''')\nprint('tail')\n")
     assert [s.split()[0] for s in info] == ["4096", "12288"] and all("tmps    2 loads   1 stores   1" in s for s in info)
+
+
+def test_near_counts_counts_every_active_ant_step_once():
+    """scripts/near_counts.py with the scripted push on short episodes: each active ant-step is
+    counted once per reach, the shares sum to 1, and the wider reach never counts fewer."""
+    import importlib
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    try:
+        nc = importlib.import_module("near_counts")
+    finally:
+        sys.path.pop(0)
+    from eval.policies import scripted_policy
+    cfg = SimConfig(max_steps=30, min_active_ants=2, seed=5)
+    out = nc.counts(cfg, 6, scripted_policy(cfg), compile=False)
+    sim = Sim(cfg, 6)  # the same first levels: the active ants of each world
+    assert out["ant_steps"] == int(sim.state.ant_active.sum()) * cfg.max_steps
+    near, far = (torch.tensor(out["share_by_count"][str(r)]) for r in nc.REACHES)
+    assert abs(near.sum().item() - 1) < 1e-9 and abs(far.sum().item() - 1) < 1e-9
+    assert (far.flip(0).cumsum(0) >= near.flip(0).cumsum(0) - 1e-12).all()  # at least as many at each count
+    assert out["most"]["1.5"] >= out["most"]["0.5"]
