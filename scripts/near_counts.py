@@ -5,11 +5,11 @@
 
 Plays the protocol's levels (`eval.protocol.run_episodes`: greedy actions, evaluation seed
 5) and, at the start of every step, counts for each active ant the polygons whose bounding
-box (`physics.bounding_boxes`) is within a reach of its centre, by the Chebyshev gap (never
-more than the true distance). An ant can touch a polygon during a step only if that gap is
-under about 1.5 at the step's start: its radius 0.5, plus at most about 0.5 that the ant
-moves in one step (its force from rest over 4 substeps, velocity zeroed after each step)
-and about as much for the polygon it meets. So an ant-polygon contact test that took only
+box (`physics.bounding_boxes`) is within a reach of its centre (`geometry.aabb_gap`, never
+more than the distance to the polygon). An ant can touch a polygon during a step only if
+that gap is under about 1.5 at the step's start: its radius 0.5, plus at most about 0.5
+that the ant moves in one step (its force from rest over 4 substeps, velocity zeroed after
+each step) and about as much for the polygon it meets. So an ant-polygon contact test that took only
 each ant's M nearest polygons at the step's start would be exact for every ant-step with at
 most M polygons within 1.5; the count within 0.5 is how many it can be touching now. Such a
 broad phase was built and measured slower than testing all of them (README "Layout and
@@ -26,7 +26,7 @@ import torch
 from eval.policies import actor_policy, scripted_policy
 from eval.protocol import evaluation_config, run_episodes
 from ppo.checkpoint import load_policy
-from sim import physics
+from sim import geometry, physics
 from sim.config import SimConfig
 
 REACHES = (0.5, 1.5)
@@ -38,8 +38,8 @@ def counts(cfg: SimConfig, episodes: int, policy, reset=None, compile: bool = Tr
 
     def watch(t, st):
         cx, cy, hx, hy = physics.bounding_boxes(physics.polygon_geometry(st))
-        px, py = st.ant_pos[0][:, None], st.ant_pos[1][:, None]  # (A, 1, B)
-        gap = torch.maximum((px - cx).abs() - hx, (py - cy).abs() - hy)  # (A, K, B)
+        gap = geometry.aabb_gap(st.ant_pos[:, :, None], torch.zeros(2, 1, 1, 1), torch.stack([cx, cy])[:, None],
+                                torch.stack([hx, hy])[:, None])  # (A, K, B)
         for r in REACHES:
             n = ((gap <= r) & st.level.poly_active[None]).sum(1)[st.ant_active]
             hist[r] += torch.bincount(n, minlength=K + 1)
