@@ -95,8 +95,10 @@ def _box_hits(st: State, frames: Tensor, k: int, cr: Tensor, sr: Tensor) -> Tens
     hx, hy = st.level.poly_local[0, k, 2], st.level.poly_local[1, k, 2]  # (+w, +h) at vertex 2
     ox, oy, rc, rs = (frames[i, :, k, None] for i in range(4))  # (A, 1, B)
     ux, uy = cr * rc - sr * rs, sr * rc + cr * rs  # (A, R, B) the rays in the box's frame
-    ix = 1.0 / torch.where(ux == 0, 1e-30, ux)  # parallel: +-huge, an empty or a full slab
-    iy = 1.0 / torch.where(uy == 0, 1e-30, uy)
+    # Parallel, or so nearly that 1 / u overflows (a denormal component; inf x a zero origin
+    # would be NaN): +huge, an empty or a full slab whichever the sign.
+    ix = 1.0 / torch.where(ux.abs() < 1e-30, 1e-30, ux)
+    iy = 1.0 / torch.where(uy.abs() < 1e-30, 1e-30, uy)
     mx, wx = -ox * ix, hx * ix.abs()
     my, wy = -oy * iy, hy * iy.abs()
     enter = torch.maximum(mx - wx, my - wy).clamp_min(0)

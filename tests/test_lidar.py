@@ -4,7 +4,7 @@ import math
 
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st_
 
 from sim import lidar, physics
@@ -82,6 +82,8 @@ def test_ray_starting_inside_a_body_reads_zero():
 @settings(max_examples=60, deadline=None)
 @given(bx=st_.floats(-6, 6), by=st_.floats(-6, 6), angle=st_.floats(-3.2, 3.2), w=st_.floats(0.5, 4), h=st_.floats(0.5, 4),
        heading=st_.floats(-3.2, 3.2))
+@example(bx=0.0, by=0.0, angle=0.0, w=1.0, h=1.0, heading=1.401298464324817e-45)  # a denormal ray component
+@example(bx=2.0, by=1.0, angle=0.0, w=4.0, h=1.0, heading=0.0)  # the 90-degree ray along the face x = 0
 def test_lidar_agrees_with_a_ray_march(bx, by, angle, w, h, heading):
     """Any box pose, any heading: no marched point before the reported hit is inside anything,
     and the reported hit lies on the box's boundary or the border."""
@@ -98,7 +100,9 @@ def test_lidar_agrees_with_a_ray_march(bx, by, angle, w, h, heading):
 
     t = torch.arange(0, 30, 1e-3)[None]  # (1, T)
     px, py = t * ux[:, None], t * uy[:, None]  # (R, T)
-    solid = (box_sdf(px, py) <= 0) | (px.abs() >= CFG.arena_half) | (py.abs() >= CFG.arena_half)
+    # Inside by more than rounding: a ray along a face (a 90-degree ray's float32 x component
+    # is -4e-8, not 0) marches on the face itself, where the rounded points read sdf 0.
+    solid = (box_sdf(px, py) < -1e-5) | (px.abs() >= CFG.arena_half) | (py.abs() >= CFG.arena_half)
     before = t < (d[:, None] - 2e-3)
     assert not (solid & before).any()  # nothing was skipped
     hx, hy = d * ux, d * uy
