@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -57,7 +57,8 @@ CURRICULUM ?= 0.3
 # RESUME_FLAGS go only to a resumed run: RESUME_FLAGS="--resume-bf16 False" continues a bf16 run
 # in fp32 on a CPU without AVX-512 BF16 or AMX, where bf16 runs several times slower.
 RESUME_FLAGS ?=
-RUN_FLAGS = --ants 5 --worlds $(WORLDS) --iterations $(ITERS) --width 64 --bf16 --seed $(SEED) --curriculum.start $(CURRICULUM)
+PRECISION ?= --bf16
+RUN_FLAGS = --ants 5 --worlds $(WORLDS) --iterations $(ITERS) --width 64 $(PRECISION) --seed $(SEED) --curriculum.start $(CURRICULUM)
 define train_run
 	@if [ ! -f logs/$(1)/latest.pt ] && [ -f results/runs/$(1)/latest.pt ]; then \
 		mkdir -p logs/$(1) && cp results/runs/$(1)/latest.pt results/runs/$(1)/metrics.jsonl logs/$(1)/ && \
@@ -79,6 +80,15 @@ train-hive-long: $(STAMP)
 
 train-hive-lstm: $(STAMP)
 	$(call train_run,hive-lstm,--model hive-lstm)
+
+# The issue's 2 hours from scratch in fp32 (on a CPU without AVX-512 BF16 or AMX, fp32 is the
+# fast precision), the action std capped at 1 so that it cannot run away: the non-recurrent
+# model trains until 120 min of training wall time (summed over resumes) or 5,000 iterations
+# (README, "The 2 hours from scratch"; 3,454 iterations, 56.6M env-steps on the AMD EPYC).
+train-hive-2h: ITERS = 5000
+train-hive-2h: PRECISION = --no-bf16
+train-hive-2h: $(STAMP)
+	$(call train_run,hive-2h,--model hive --max-std 1.0 --max-minutes 120)
 
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)

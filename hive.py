@@ -256,12 +256,15 @@ def run_eval(args: Eval) -> dict:
         raise ConfigError(f"--seed ({args.seed}) must be >= 0.")
     if (args.policy == "checkpoint") == (args.ckpt is None):
         raise ConfigError("give --ckpt (a trained model) or --policy scripted|random (a reference), not both or neither.")
-    trained_ants = load_checkpoint(args.ckpt)["infos"]["hive"]["num_ants"] if args.ckpt else SimConfig().num_ants
+    info = load_checkpoint(args.ckpt)["infos"]["hive"] if args.ckpt else None
+    trained_ants = info["num_ants"] if info else SimConfig().num_ants
     sizes = parse_team_sizes(args.ants) if args.ants else [trained_ants]
     conditions = dict(barriers=args.barriers, min_barriers=args.min_barriers, cubes=args.cubes)
     # several team sizes: one world of max(sizes) ant slots, the unused ones masked out, so the
-    # compiled step is built once (the active ants start as in a world of their own size)
-    slots = max(sizes) if len(sizes) > 1 else None
+    # compiled step is built once (the active ants start as in a world of their own size); not
+    # for a model that observes agent ids, which are scaled by the slot count
+    ids = bool(info and info["sim"].get("agent_id_obs"))
+    slots = max(sizes) if len(sizes) > 1 and not ids else None
     results = []
     for A in sizes:
         if args.ckpt:

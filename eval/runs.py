@@ -62,7 +62,7 @@ def runs_markdown(summaries: list[dict]) -> str:
         return "-" if x is None else format(x, fmt)
 
     lines = ["| run | model | worlds x steps | iterations | env-steps | wall time | env-steps/s | paper's levels from | "
-             "training success (last its) | policy std |",
+             "training success (last its) | policy std (mean, last its) |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for s in summaries:
         pooling = "no pooling" if s["pooling"] == "none" else f"{s['pooling']} pooling"

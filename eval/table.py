@@ -15,7 +15,7 @@ from nets.pooling import POOLINGS
 from ppo.checkpoint import CheckpointError, configs, load_checkpoint
 
 PAPER = (
-    # key, row label, model, ants, success rate, worlds completed, avg. time left (REFERENCE.md)
+    # key, row label, model, ants, success rate, worlds completed, avg. time left (`../shared/REFERENCE.md`)
     ("mlp-5", "baseline MLP (5 ants)", "mlp", 5, 0.00, 0, 0.0000),
     ("hive-5", "non-recurrent (5 ants)", "hive", 5, 0.89, 892, 0.6961),
     ("hive-8", "non-recurrent (8 ants, zero-shot)", "hive", 8, 0.86, 863, 0.7101),

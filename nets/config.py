@@ -13,7 +13,7 @@ MODELS = ("hive", "hive-lstm", "mlp")
 
 @dataclass(frozen=True)
 class ModelConfig:
-    """Which network, and its sizes. Defaults are the paper's (REFERENCE.md, "Networks")."""
+    """Which network, and its sizes. Defaults are the paper's (`../shared/REFERENCE.md`, "Networks")."""
 
     model: Literal["hive", "hive-lstm", "mlp"] = "hive"
     """hive: non-recurrent HIVE; hive-lstm: with an LSTM hive mind; mlp: the joint-state baseline."""

@@ -11,7 +11,7 @@ from sim.config import require
 @dataclass(frozen=True)
 class PPOConfig:
     """rsl-rl PPO and rollout settings. Defaults are rsl-rl's usual ones, not the original's
-    very conservative ones (lr 1e-4, 1 minibatch, 2 epochs, gamma 0.998; REFERENCE.md):
+    very conservative ones (lr 1e-4, 1 minibatch, 2 epochs, gamma 0.998; `../shared/REFERENCE.md`):
     with a CPU's budget, sample efficiency matters more than stability at 1.6e9 steps."""
 
     steps_per_env: int = 32

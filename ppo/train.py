@@ -8,6 +8,7 @@ end, ``latest.pt`` (the newest of them), ``config.json`` and ``command.txt``.
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import sys
@@ -43,6 +44,9 @@ class TrainArgs:
     """B, worlds stepped together."""
     iterations: int = 20
     """Total PPO iterations of the run (a resumed run continues up to this count)."""
+    max_minutes: float | None = None
+    """Stop, saving, once the run's training wall time (summed over resumes, the metrics'
+    wall_s) reaches this many minutes, even before --iterations; None: no limit."""
     seed: int = 0
     """Seed of the networks, the action noise and the training levels (0 .. 999999)."""
     device: str = "cpu"
@@ -97,20 +101,22 @@ class HiveRunner(OnPolicyRunner):
     """rsl-rl's runner, saving atomically with our configs inside, plus a metrics file."""
 
     def __init__(self, env: HiveEnv, info: dict, run_dir: Path | None, device: str,
-                 env_steps: int = 0, wall_s: float = 0.0, compile_networks: bool = False):
+                 env_steps: int = 0, wall_s: float = 0.0, compile_networks: bool = False,
+                 max_wall_s: float | None = None):
         self.info = info
         self.env_steps, self.wall_s = env_steps, wall_s
+        self.max_wall_s = max_wall_s
         model, ppo = ModelConfig(**info["model"]), PPOConfig(**info["ppo"])
         super().__init__(env, runner_dict(model, ppo, info["run"], compile_networks),
                          log_dir=str(run_dir) if run_dir else None, device=device)
         self.run_dir = run_dir
-        self.stop_requested = False
+        self.stop_requested = self.out_of_time = False
         settle = -(-env.cfg.max_steps // ppo.steps_per_env)  # iterations the longest episode spans
         self.curriculum = Curriculum(CurriculumConfig(**info.get("curriculum", {})), info.get("curriculum_stage"), settle)
         if self.curriculum.stage < 1:
             env.sim.set_curriculum(**self.curriculum.knobs(env.cfg.arena_half))
             env.sim.reset()  # the first episodes too
-        self._last_totals = env.totals.cpu().clone()
+        self._last_totals = env.totals.clone()
         self._last_time = time.perf_counter()
         self.iteration_callbacks.append(HiveRunner._record)
 
@@ -131,8 +137,11 @@ class HiveRunner(OnPolicyRunner):
     def _record(self, it: int, loss_dict: dict, stats_dict: dict) -> None:
         """After each update: append one metrics row; stop here if Ctrl-C asked to."""
         now = time.perf_counter()
-        totals = self.env.totals.cpu().clone()  # .cpu() of a CPU tensor is the same tensor
-        d = dict(zip(HiveEnv.TOTALS, (totals - self._last_totals).tolist()))
+        totals = self.env.totals.clone()
+        delta = totals - self._last_totals
+        if _distributed():  # every rank counts all ranks' worlds, so their curricula move together
+            torch.distributed.all_reduce(delta, op=torch.distributed.ReduceOp.SUM)
+        d = dict(zip(HiveEnv.TOTALS, delta.tolist()))
         dt = now - self._last_time
         self._last_totals, self._last_time = totals, now
         self.env_steps += int(d["env_steps"])
@@ -162,15 +171,40 @@ class HiveRunner(OnPolicyRunner):
             }
             with open(self.run_dir / "metrics.jsonl", "a") as f:
                 f.write(json.dumps(row) + "\n")
+        over = self.max_wall_s is not None and self.wall_s >= self.max_wall_s
+        if _distributed():  # a Ctrl-C or a budget on any rank stops every rank after this iteration
+            flags = torch.tensor([float(self.stop_requested), float(over)], device=self.device)
+            torch.distributed.all_reduce(flags, op=torch.distributed.ReduceOp.MAX)
+            self.stop_requested, over = (bool(x) for x in flags.tolist())
+        if over:
+            if self.run_dir is not None:
+                print(f"time budget reached: {self.wall_s / 60:.1f} min of training after iteration {it}.",
+                      flush=True)
+            self.stop_requested = self.out_of_time = True
         if self.stop_requested:
             raise _StopRequested
 
 
+def _distributed() -> bool:
+    return torch.distributed.is_available() and torch.distributed.is_initialized()
+
+
 def _prune_metrics(path: Path, last_iteration: int) -> None:
-    """Drop metric rows past the checkpoint being resumed (written after it, then lost)."""
-    if path.is_file():
-        rows = [r for r in path.read_text().splitlines() if r and json.loads(r)["iteration"] <= last_iteration]
-        path.write_text("".join(r + "\n" for r in rows))
+    """Drop metric rows past the checkpoint being resumed (written after it, then lost), and
+    any line a kill left half-written; the file is replaced atomically."""
+    if not path.is_file():
+        return
+    keep = []
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(row, dict) and row.get("iteration", math.inf) <= last_iteration:
+            keep.append(line)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text("".join(r + "\n" for r in keep))
+    os.replace(tmp, path)
 
 
 def train(args: TrainArgs) -> Path:
@@ -181,6 +215,9 @@ def train(args: TrainArgs) -> Path:
         raise ConfigError(f"--device {device} was asked for, but this machine has no CUDA device; use --device cpu.")
     if args.worlds < 1 or args.iterations < 1:
         raise ConfigError(f"--worlds ({args.worlds}) and --iterations ({args.iterations}) must be >= 1.")
+    if args.max_minutes is not None and not args.max_minutes > 0:
+        raise ConfigError(f"--max-minutes {args.max_minutes} is invalid: give a positive number of minutes, "
+                          f"or leave it out for no time limit.")
     if not 0 <= args.seed < TRAIN_SEED_LIMIT:
         raise ConfigError(f"--seed {args.seed} is invalid: training seeds are 0 .. {TRAIN_SEED_LIMIT - 1} "
                           f"(higher ones are kept for evaluation).")
@@ -217,6 +254,11 @@ def train(args: TrainArgs) -> Path:
         print(f"run {args.run!r} already has {done_iterations} iterations (asked for {args.iterations}); "
               f"nothing to do. Raise --iterations to train further.")
         return run_dir
+    max_wall_s = None if args.max_minutes is None else 60.0 * args.max_minutes
+    if ckpt is not None and max_wall_s is not None and info["wall_s"] >= max_wall_s:
+        print(f"run {args.run!r} has already trained {info['wall_s'] / 60:.1f} min (--max-minutes "
+              f"{args.max_minutes:g}); nothing to do. Raise --max-minutes to train further.")
+        return run_dir
 
     torch.manual_seed(info["seed"] * 1000 + rank + 7919 * done_iterations)
     B = info["worlds"]
@@ -227,11 +269,14 @@ def train(args: TrainArgs) -> Path:
     if is_main:
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "config.json").write_text(json.dumps({**info, "iterations": args.iterations}, indent=2) + "\n")
-        with open(run_dir / "command.txt", "a") as f:
+        if ckpt is None:  # a fresh run: rows a killed attempt wrote before its first checkpoint go
+            _prune_metrics(run_dir / "metrics.jsonl", -1)
+        with open(run_dir / "command.txt", "a" if ckpt is not None else "w") as f:
             f.write(" ".join(["python", *sys.argv]) + "\n")
     runner = HiveRunner(env, info, run_dir if is_main else None, device,
                         env_steps=0 if ckpt is None else info["env_steps"],
-                        wall_s=0.0 if ckpt is None else info["wall_s"], compile_networks=args.compile_networks)
+                        wall_s=0.0 if ckpt is None else info["wall_s"], compile_networks=args.compile_networks,
+                        max_wall_s=max_wall_s)
     if ckpt is not None:
         runner.alg.load(ckpt, None, strict=True)
         runner.current_learning_iteration = ckpt["iter"]
@@ -251,8 +296,12 @@ def train(args: TrainArgs) -> Path:
         path = run_dir / f"model_{runner.current_learning_iteration}.pt"
         if is_main:
             runner.save(str(path))
-            print(f"stopped after iteration {runner.current_learning_iteration}; saved {path}. "
-                  f"Continue with the same command and --resume.")
+            if runner.current_learning_iteration + 1 >= args.iterations:
+                print(f"finished after iteration {runner.current_learning_iteration}, the last; saved {path}.")
+            else:
+                how = "a higher --max-minutes" if runner.out_of_time else "the same command"
+                print(f"stopped after iteration {runner.current_learning_iteration}; saved {path}. "
+                      f"Continue with {how} and --resume.")
     finally:
         signal.signal(signal.SIGINT, previous)
     if is_main:

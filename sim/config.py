@@ -1,4 +1,4 @@
-"""`SimConfig`: every constant of the world, with REFERENCE.md's values as defaults.
+"""`SimConfig`: every constant of the world, with `../shared/REFERENCE.md`'s values as defaults.
 
 Units: lengths in arena units (the arena is 40 x 40), time in seconds, mass in kg-like
 units, angles in radians. Where a value is ours rather than the original's, the field's
@@ -161,8 +161,10 @@ class SimConfig:
     """Level seed: a world's level is a pure function of (seed, world id, episode index)."""
     level_refresh_every: int = 32
     """Next-episode levels are generated for all worlds at once every this many steps, off
-    the per-step path. An episode shorter than this (none is, in practice: the MacGuffin
-    starts about 30 units from the goal) would replay its level once."""
+    the per-step path. A world that ends two episodes between refreshes plays the second
+    one's level again: on the paper's levels no episode is that short (the MacGuffin starts
+    about 30 units from the goal), but on the curriculum's first stages, with the goal
+    nearer, a few are."""
 
     def __post_init__(self) -> None:
         _check(self)

@@ -44,8 +44,9 @@ class HiveEnv(VecEnv):
         z = torch.zeros(num_envs, device=self.device)
         self._last_success, self._last_progress, self._last_length, self._finished = z.clone(), z.clone(), z.clone(), z.clone()
         self._num_envs_t = torch.tensor(float(num_envs), device=self.device)
-        self.totals = torch.zeros(len(self.TOTALS), device=self.device)
-        """Running sums since construction, in the order of TOTALS (read once per iteration)."""
+        self.totals = torch.zeros(len(self.TOTALS), dtype=torch.float64, device=self.device)
+        """Running sums since construction, in the order of TOTALS (read once per iteration);
+        float64, so that counts stay exact past float32's 2**24 (16.7M env-steps)."""
 
     TOTALS = ("episodes", "successes", "episode_steps", "reward", "env_steps")
     """episodes finished, of which successes, their summed lengths, summed reward, world-steps."""
@@ -96,6 +97,6 @@ class HiveEnv(VecEnv):
             "/episode/length": (self._last_length * self._finished).sum() / n,
         }
         self.totals += torch.stack([done.sum(), out.terminated.float().sum(), (done * out.episode_length).sum(),
-                                    out.reward.float().sum(), self._num_envs_t])
+                                    out.reward.float().sum(), self._num_envs_t]).double()
         extras = {"time_outs": out.truncated, "log": log}
         return self._obs(), out.reward, out.done, extras

@@ -1,4 +1,4 @@
-"""Level generation: batched, deterministic, with every placement rule of REFERENCE.md.
+"""Level generation: batched, deterministic, with every placement rule of `../shared/REFERENCE.md`.
 
 A level is a pure function of (seed, world id, episode index). Rejection sampling is done
 as tensors: each world draws all its candidates at once and keeps the first valid one

@@ -2,12 +2,12 @@
 
 Layout: the world axis B is the *last* (contiguous) axis of every field, and 2-D vectors
 keep their (x, y) components on the *first* axis, so `px, py = state.ant_pos` unpacks them.
-Measured on this CPU (PERF_NOTES.md), worlds-last is what lets the compiled step vectorise
+Measured on this CPU (`../shared/PERF_NOTES.md`), worlds-last is what lets the compiled step vectorise
 across worlds, where every lane does identical work: 3-4x faster than (B, A, ...) layouts.
 Users get (B, A, D) observations from `sim.observe`; only the simulator sees this layout.
 
 Rotations are unit vectors (cos, sin), never angles: the hot loops then need no
-trigonometry (PERF_NOTES.md; inductor recomputed a cos per ray-plane pair otherwise).
+trigonometry (`../shared/PERF_NOTES.md`; inductor recomputed a cos per ray-plane pair otherwise).
 
 Dims: B worlds, A ant slots, K polygon slots (MacGuffin, cubes, barriers, in that order),
 V vertices per polygon.

@@ -18,7 +18,7 @@ from sim import levels, observe, physics
 from sim.config import ConfigError, SimConfig
 from sim.state import State, flatten, state_from_level, unflatten
 
-# torch.compile runs with inductor's default options. PERF_NOTES.md's prototype gained 2x
+# torch.compile runs with inductor's default options. `../shared/PERF_NOTES.md`'s prototype gained 2x
 # from raised realize thresholds; here they were measured slower on the LiDAR (34 vs 23 ms at
 # 4096 worlds) and made the contact solver's compile run for many minutes.
 

@@ -17,7 +17,9 @@ FAST = ["--no-compile", "--episodes", "6", "--json"]
 def ckpts(tiny_checkpoint):
     """Tiny trained checkpoints of the three kinds (one iteration each, 3 ants), on a quick world."""
     sim = SimConfig(num_cubes=1, max_barriers=1, max_steps=40)
-    return {model: tiny_checkpoint(model, 3, sim) for model in ("hive", "hive-lstm", "mlp")}
+    made = {model: tiny_checkpoint(model, 3, sim) for model in ("hive", "hive-lstm", "mlp")}
+    made["hive-ids"] = tiny_checkpoint("hive", 3, sim.replace(agent_id_obs=True))
+    return made
 
 
 def test_summary_of_hand_made_episodes():
@@ -85,6 +87,20 @@ def test_missing_and_truncated_checkpoints(ckpts, capsys, tmp_path):
     assert "truncated or not a torch file" in capsys.readouterr().err
 
 
+def test_a_model_that_observes_agent_ids_plays_each_team_size_in_a_world_of_its_own(ckpts, capsys, monkeypatch):
+    """Agent ids are slot / (slots - 1), so in a shared world of 4 slots a 2-ant team would
+    see ids 0 and 1/3 instead of the 0 and 1 it sees alone."""
+    from eval import protocol
+
+    calls, real = [], protocol.evaluate_checkpoint
+    monkeypatch.setattr(protocol, "evaluate_checkpoint", lambda *a, **k: calls.append(k["slots"]) or real(*a, **k))
+    for model in ("hive-ids", "hive"):
+        assert hive.main(["eval", "--ckpt", ckpts[model], "--ants", "2,4", *FAST]) == 0
+    assert calls == [None, None, 4, 4]
+    runs = [r["by_ants"] for r in map(json.loads, capsys.readouterr().out.strip().splitlines())]
+    assert [r["ants"] for r in runs[0]] == [2, 4]
+
+
 @pytest.mark.parametrize("model", ["hive", "hive-lstm"])
 def test_a_team_size_list_masks_spare_slots_and_matches_each_size_alone(ckpts, capsys, tmp_path, model):
     """--ants 2,4 runs one world of 4 slots (one compiled step); its 2-ant worlds start and end
@@ -110,3 +126,33 @@ def test_the_scripted_reference_with_masked_slots_matches_its_team_alone():
     masked = run_episodes(scripted_policy(slots), slots, 4, progress=False, active=2)
     assert alone.steps.tolist() == masked.steps.tolist()
     torch.testing.assert_close(alone.progress, masked.progress)
+
+
+def test_averaged_checkpoints_hold_the_mean_weights_and_evaluate(ckpts, capsys, tmp_path):
+    """scripts/average_checkpoints.py: the mean of a checkpoint and a shifted copy is the
+    checkpoint shifted by half; the result evaluates; checkpoints of other models are refused."""
+    import importlib
+    import sys
+    from pathlib import Path
+
+    from ppo.checkpoint import load_checkpoint, save_atomic
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    try:
+        avg = importlib.import_module("average_checkpoints")
+    finally:
+        sys.path.pop(0)
+    base = load_checkpoint(ckpts["hive"])
+    shifted = {**base, "actor_state_dict": {k: v + 2.0 if v.is_floating_point() else v
+                                            for k, v in base["actor_state_dict"].items()}}
+    save_atomic(shifted, tmp_path / "shifted.pt")
+    out = avg.average([ckpts["hive"], str(tmp_path / "shifted.pt")])
+    for k, v in base["actor_state_dict"].items():
+        torch.testing.assert_close(out["actor_state_dict"][k], v + 1.0 if v.is_floating_point() else v)
+    for k, v in base["critic_state_dict"].items():
+        torch.testing.assert_close(out["critic_state_dict"][k], v)
+    save_atomic(out, tmp_path / "avg.pt")
+    assert hive.main(["eval", "--ckpt", str(tmp_path / "avg.pt"), *FAST]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["episodes"] == 6
+    with pytest.raises(ValueError, match="holds another model"):
+        avg.average([ckpts["mlp"], ckpts["hive"]])

@@ -57,3 +57,43 @@ def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
     assert "never" in (tmp_path / "runs.md").read_text()
     assert hive.main(["runs", "--inputs", str(tmp_path / "nope")]) == 2
     assert "cannot be read as training runs" in capsys.readouterr().err
+
+
+def _episodes(path, successes, blocked):
+    path.write_text("".join(json.dumps({"world": w, "success": s, "steps": 10, "start_blocked": b}) + "\n"
+                            for w, (s, b) in enumerate(zip(successes, blocked))))
+    return path
+
+
+def test_paired_evaluations_by_hand(tmp_path):
+    """scripts/paired.py: discordant levels and McNemar's z counted by hand, overall and by start line."""
+    import importlib
+    import math
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    try:
+        pr = importlib.import_module("paired")
+    finally:
+        sys.path.pop(0)
+    blocked = [False, False, True, True, True]
+    a = _episodes(tmp_path / "a.jsonl", [True, True, False, False, True], blocked)
+    b = _episodes(tmp_path / "b.jsonl", [True, False, True, False, False], blocked)
+    out = pr.paired(a, b)
+    assert (out["all"]["only_a"], out["all"]["only_b"]) == (2, 1)  # worlds 1 and 4; world 2
+    assert out["all"]["z"] == pytest.approx(1 / math.sqrt(3)) and out["all"]["success_a"] == pytest.approx(0.6)
+    assert (out["open"]["levels"], out["open"]["only_a"], out["open"]["only_b"]) == (2, 1, 0)
+    assert out["open"]["z"] == pytest.approx(1.0)
+    assert (out["blocked"]["only_a"], out["blocked"]["only_b"], out["blocked"]["z"]) == (1, 1, 0.0)
+    assert pr.paired(a, a)["all"]["z"] == 0.0  # no discordant level
+    short = _episodes(tmp_path / "c.jsonl", [True] * 4, blocked[:4])
+    with pytest.raises(ValueError, match="hold different worlds"):
+        pr.paired(a, short)
+    (tmp_path / "d.jsonl").write_text(a.read_text() + a.read_text().splitlines()[0] + "\n")
+    with pytest.raises(ValueError, match="world 0 appears twice"):
+        pr.paired(tmp_path / "d.jsonl", a)
+    other = _episodes(tmp_path / "e.jsonl", [True] * 5, [True] * 5)  # the same ids, other levels
+    with pytest.raises(ValueError, match="disagree on world 0's 'start_blocked'"):
+        pr.paired(a, other)
+    assert set(pr.paired(other, other)) == {"all", "blocked"}  # no open level: no open split

@@ -72,6 +72,7 @@ def test_ctrl_c_finishes_the_iteration_and_saves(tmp_path):
     (["--seed", "1000000"], "training seeds are 0 .. 999999"),
     (["--resume", "--run", "none"], "has no checkpoint"),
     (["--device", "cuda:0"], "no CUDA device"),
+    (["--max-minutes", "0"], "--max-minutes 0.0 is invalid"),
 ])
 def test_bad_train_flags_are_one_sentence(tmp_path, capsys, argv, message):
     if "cuda" in argv[-1] and torch.cuda.is_available():
@@ -95,3 +96,51 @@ def test_an_existing_run_is_not_overwritten(tmp_path):
     (run / "latest.pt").write_bytes(b"precious")
     assert hive.main(["train", "--logdir", str(tmp_path), "--run", "x", "--no-compile"]) == 2
     assert (run / "latest.pt").read_bytes() == b"precious"
+
+
+def test_a_time_budget_stops_and_saves_and_a_resume_past_it_does_nothing(tmp_path):
+    r = train(tmp_path, "--run", "m", "--iterations", "100000", "--ppo.save-interval", "1000", "--max-minutes", "1e-9")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "time budget reached" in r.stdout and "Continue with a higher --max-minutes and --resume" in r.stdout
+    saved = load_checkpoint(tmp_path / "m" / "latest.pt")
+    assert saved["iter"] == 0 and [m["iteration"] for m in metrics(tmp_path / "m")] == [0]  # one iteration, then saved
+    r = train(tmp_path, "--run", "m", "--iterations", "100000", "--max-minutes", "1e-9", "--resume")
+    assert r.returncode == 0 and "Raise --max-minutes to train further" in r.stdout
+    assert load_checkpoint(tmp_path / "m" / "latest.pt")["iter"] == 0  # nothing trained, nothing overwritten
+
+
+def test_a_budget_reached_on_the_last_iteration_says_the_run_is_finished(tmp_path):
+    r = train(tmp_path, "--run", "f", "--iterations", "1", "--max-minutes", "1e-9")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "finished after iteration 0, the last" in r.stdout and "higher --max-minutes" not in r.stdout
+    assert load_checkpoint(tmp_path / "f" / "latest.pt")["iter"] == 0
+
+
+def test_metrics_pruning_drops_later_and_half_written_rows(tmp_path):
+    from ppo.train import _prune_metrics
+
+    path = tmp_path / "metrics.jsonl"
+    path.write_text('{"iteration": 0}\n{"iteration": 1}\n{"iteration": 2}\n{"iterat')  # killed mid-append
+    _prune_metrics(path, 1)
+    assert path.read_text() == '{"iteration": 0}\n{"iteration": 1}\n'
+    assert [p.name for p in tmp_path.iterdir()] == ["metrics.jsonl"]  # no temporary file left
+
+
+def test_a_fresh_run_drops_what_a_killed_attempt_wrote_before_its_first_checkpoint(tmp_path):
+    from ppo.train import TrainArgs
+    from ppo.train import train as train_in_process
+    from nets.config import ModelConfig
+    from ppo.config import PPOConfig
+    from sim.config import SimConfig
+
+    run = tmp_path / "k"
+    run.mkdir()
+    (run / "metrics.jsonl").write_text('{"iteration": 0, "env_steps": 999}\n{"iteration": 1, "env_steps": 1998}\n')
+    (run / "command.txt").write_text("python hive.py train --run k --old-flags\n")
+    train_in_process(TrainArgs(net=ModelConfig(width=16, heads=2), ants="3", worlds=4, iterations=1, run="k",
+                               logdir=str(tmp_path), compile=False,
+                               ppo=PPOConfig(steps_per_env=2, epochs=1, minibatches=1),
+                               sim=SimConfig(num_cubes=1, max_barriers=1, max_steps=40)))
+    rows = metrics(run)
+    assert [m["iteration"] for m in rows] == [0] and rows[0]["env_steps"] == 4 * 2  # this run's row only
+    assert "--old-flags" not in (run / "command.txt").read_text()
