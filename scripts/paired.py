@@ -54,8 +54,8 @@ def paired(path_a: str | Path, path_b: str | Path) -> dict:
     if not worlds:
         raise ValueError(f"{path_a} and {path_b} hold no episodes.")
     for key in ("barriers", "start_blocked"):  # the same world ids with another seed are other levels
-        if any(a[w].get(key) != b[w].get(key) for w in worlds):
-            w = next(w for w in worlds if a[w].get(key) != b[w].get(key))
+        w = next((w for w in worlds if a[w].get(key) != b[w].get(key)), None)
+        if w is not None:
             raise ValueError(f"{path_a} and {path_b} disagree on world {w}'s {key!r} ({a[w].get(key)} against "
                              f"{b[w].get(key)}): they are not the same levels (another --seed?).")
     out = {"all": mcnemar([a[w]["success"] for w in worlds], [b[w]["success"] for w in worlds])}
