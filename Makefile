@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-lstm-2h train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -89,6 +89,15 @@ train-hive-2h: ITERS = 5000
 train-hive-2h: PRECISION = --no-bf16
 train-hive-2h: $(STAMP)
 	$(call train_run,hive-2h,--model hive --max-std 1.0 --max-minutes 120)
+
+# The recurrent model's 2 hours from scratch in fp32, as train-hive-2h but with the std left
+# free (capped, the recurrent model learned far more slowly: train-hive-lstm-maxstd) and a
+# running weight average kept (--ema 0.996, about the last 250 iterations), evaluated beside
+# the final weights and the mean of the last 21 checkpoints (README, "The 2 hours from scratch").
+train-hive-lstm-2h: ITERS = 5000
+train-hive-lstm-2h: PRECISION = --no-bf16
+train-hive-lstm-2h: $(STAMP)
+	$(call train_run,hive-lstm-2h,--model hive-lstm --max-minutes 120 --ema 0.996)
 
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)

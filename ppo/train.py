@@ -25,6 +25,7 @@ from nets.config import ModelConfig
 from ppo.checkpoint import FORMAT, CheckpointError, configs, load_checkpoint, save_atomic
 from ppo.config import PPOConfig, runner_dict
 from ppo.curriculum import Curriculum, CurriculumConfig
+from ppo.ema import WeightEMA
 from sim.config import ConfigError, SimConfig
 from sim.env import HiveEnv
 
@@ -44,6 +45,11 @@ class TrainArgs:
     """B, worlds stepped together."""
     iterations: int = 20
     """Total PPO iterations of the run (a resumed run continues up to this count)."""
+    ema: float | None = None
+    """Keep a running average of the actor's and critic's weights with this decay per iteration
+    (0.996: about the last 250 iterations; ppo.ema), saved in every checkpoint and exported by
+    scripts/average_checkpoints.py --ema. A resumed run keeps its checkpoint's decay unless
+    this is given. None: no average."""
     max_minutes: float | None = None
     """Stop, saving, once the run's training wall time (summed over resumes, the metrics'
     wall_s) reaches this many minutes, even before --iterations; None: no limit."""
@@ -118,7 +124,14 @@ class HiveRunner(OnPolicyRunner):
             env.sim.reset()  # the first episodes too
         self._last_totals = env.totals.clone()
         self._last_time = time.perf_counter()
+        self.ema: WeightEMA | None = None
         self.iteration_callbacks.append(HiveRunner._record)
+
+    def start_ema(self, decay: float, state: dict | None) -> None:
+        """Average the weights from here on (after any checkpoint is loaded), continuing
+        ``state`` if it was kept with the same decay."""
+        same = state is not None and state.get("decay") == decay
+        self.ema = WeightEMA(decay, self.alg.save, state if same else None)
 
     def save(self, path: str, infos: dict | None = None) -> None:
         saved = self.alg.save()
@@ -126,6 +139,8 @@ class HiveRunner(OnPolicyRunner):
         saved["infos"] = {"hive": {**self.info, "format": FORMAT, "iteration": self.current_learning_iteration,
                                    "env_steps": self.env_steps, "wall_s": self.wall_s,
                                    "curriculum_stage": self.curriculum.stage}}
+        if self.ema is not None:
+            saved["ema"] = self.ema.state_dict()
         save_atomic(saved, path)
         latest = Path(path).with_name("latest.pt")
         if Path(path) != latest:
@@ -136,6 +151,8 @@ class HiveRunner(OnPolicyRunner):
 
     def _record(self, it: int, loss_dict: dict, stats_dict: dict) -> None:
         """After each update: append one metrics row; stop here if Ctrl-C asked to."""
+        if self.ema is not None:
+            self.ema.update()
         now = time.perf_counter()
         totals = self.env.totals.clone()
         delta = totals - self._last_totals
@@ -218,6 +235,9 @@ def train(args: TrainArgs) -> Path:
     if args.max_minutes is not None and not args.max_minutes > 0:
         raise ConfigError(f"--max-minutes {args.max_minutes} is invalid: give a positive number of minutes, "
                           f"or leave it out for no time limit.")
+    if args.ema is not None and not 0 < args.ema < 1:
+        raise ConfigError(f"--ema {args.ema} is invalid: give a decay between 0 and 1 (0.996 averages about the "
+                          f"last 250 iterations), or leave it out for no running average.")
     if not 0 <= args.seed < TRAIN_SEED_LIMIT:
         raise ConfigError(f"--seed {args.seed} is invalid: training seeds are 0 .. {TRAIN_SEED_LIMIT - 1} "
                           f"(higher ones are kept for evaluation).")
@@ -246,6 +266,8 @@ def train(args: TrainArgs) -> Path:
         info = {"run": args.run, "model": args.net.to_dict(), "ppo": args.ppo.to_dict(), "sim": asdict(sim),
                 "curriculum": args.curriculum.to_dict(), "num_ants": num_ants, "ants": args.ants,
                 "worlds": args.worlds, "seed": args.seed}
+    if args.ema is not None:
+        info["ema_decay"] = args.ema
 
     _, _, sim = configs({"infos": {"hive": info}})
     done_iterations = 0 if ckpt is None else ckpt["iter"] + 1
@@ -283,6 +305,12 @@ def train(args: TrainArgs) -> Path:
         if is_main:
             _prune_metrics(run_dir / "metrics.jsonl", ckpt["iter"])
         print(f"resuming run {args.run!r} after iteration {ckpt['iter']} ({info['env_steps']:,} env-steps so far)")
+    if info.get("ema_decay") is not None:
+        state = None if ckpt is None else ckpt.get("ema")
+        if is_main and state is not None and state.get("decay") != info["ema_decay"]:
+            print(f"--ema {info['ema_decay']:g}: the checkpoint's average (decay {state['decay']:g}) is dropped; "
+                  f"a new one starts from this iteration's weights.")
+        runner.start_ema(info["ema_decay"], state)
 
     def on_sigint(signum, frame):
         runner.stop_requested = True

@@ -73,6 +73,7 @@ def test_ctrl_c_finishes_the_iteration_and_saves(tmp_path):
     (["--resume", "--run", "none"], "has no checkpoint"),
     (["--device", "cuda:0"], "no CUDA device"),
     (["--max-minutes", "0"], "--max-minutes 0.0 is invalid"),
+    (["--ema", "1"], "--ema 1.0 is invalid: give a decay between 0 and 1"),
 ])
 def test_bad_train_flags_are_one_sentence(tmp_path, capsys, argv, message):
     if "cuda" in argv[-1] and torch.cuda.is_available():
@@ -114,6 +115,44 @@ def test_a_budget_reached_on_the_last_iteration_says_the_run_is_finished(tmp_pat
     assert r.returncode == 0, r.stderr[-2000:]
     assert "finished after iteration 0, the last" in r.stdout and "higher --max-minutes" not in r.stdout
     assert load_checkpoint(tmp_path / "f" / "latest.pt")["iter"] == 0
+
+
+def test_the_running_weight_average_follows_its_formula_across_a_resume_and_exports(tmp_path):
+    """--ema 0.75: after iteration 0 the average is that iteration's weights; after each later
+    one it is 0.75 x the previous average + 0.25 x the new weights (float64, checked against the
+    periodic checkpoints), a resume continues it, and the export evaluates as a checkpoint."""
+    r = train(tmp_path, "--run", "e", "--iterations", "2", "--ema", "0.75")
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = train(tmp_path, "--run", "e", "--iterations", "3", "--resume")  # the decay comes from the checkpoint
+    assert r.returncode == 0, r.stderr[-2000:]
+    ck = [load_checkpoint(tmp_path / "e" / f"model_{i}.pt") for i in range(3)]
+    assert [c["ema"]["updates"] for c in ck] == [1, 2, 3] and ck[2]["ema"]["decay"] == 0.75
+    for part in ("actor_state_dict", "critic_state_dict"):
+        for name, w in ck[0][part].items():
+            if not w.is_floating_point():
+                continue
+            assert torch.equal(ck[0]["ema"][part][name], w.double())
+            for i in (1, 2):
+                want = 0.75 * ck[i - 1]["ema"][part][name] + 0.25 * ck[i][part][name].double()
+                torch.testing.assert_close(ck[i]["ema"][part][name], want, rtol=1e-12, atol=1e-12)
+    assert not torch.equal(ck[2]["ema"]["actor_state_dict"]["pool.query"], ck[2]["actor_state_dict"]["pool.query"])
+
+    script = os.path.join(ROOT, "scripts", "average_checkpoints.py")
+    run = lambda *a: subprocess.run([sys.executable, script, *a], capture_output=True, text=True, cwd=ROOT)  # noqa: E731
+    r = run("--ema", str(tmp_path / "e" / "latest.pt"), "--out", str(tmp_path / "ema.pt"))
+    assert r.returncode == 0 and "3 updates, decay 0.75" in r.stdout, r.stderr[-2000:]
+    out = load_checkpoint(tmp_path / "ema.pt")
+    assert "ema" not in out and out["infos"]["ema"]["updates"] == 3
+    assert out["actor_state_dict"]["pool.query"].dtype == torch.float32
+    torch.testing.assert_close(out["actor_state_dict"]["pool.query"],
+                               ck[2]["ema"]["actor_state_dict"]["pool.query"].float())
+    actor, _, _ = load_policy(tmp_path / "ema.pt")
+    torch.testing.assert_close(actor.state_dict()["pool.query"], out["actor_state_dict"]["pool.query"])
+
+    r = train(tmp_path, "--run", "plain", "--iterations", "1")
+    r = run("--ema", str(tmp_path / "plain" / "latest.pt"), "--out", str(tmp_path / "none.pt"))
+    assert r.returncode == 1 and "holds no running weight average; train with --ema DECAY" in r.stderr
+    assert not (tmp_path / "none.pt").exists()
 
 
 def test_metrics_pruning_drops_later_and_half_written_rows(tmp_path):
