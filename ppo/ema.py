@@ -6,11 +6,12 @@ one (README, "The 2 hours from scratch"). ``hive.py train --ema DECAY`` keeps th
 it trains instead: after every PPO iteration each floating-point entry of the actor's and
 the critic's state dicts moves to ``decay * mean + (1 - decay) * weight`` (the first
 iteration's weights start it, so the random initialisation never enters). The mean age of
-the weights in it is ``decay / (1 - decay)`` iterations: 0.996 averages about the last 250,
-as the mean of 21 checkpoints over 500 iterations does. It is kept in float64 on the
-training device, saved in every checkpoint (``"ema"``) and continued on ``--resume``;
-``scripts/average_checkpoints.py --ema CKPT --out OUT`` writes it as a checkpoint of its own
-that ``hive.py eval`` and ``replay`` read as any other.
+the weights in it is ``decay / (1 - decay)`` iterations: about 250 for 0.996, as for the mean
+of 21 checkpoints 25 apart over the last 500 iterations (but with a tail: 13.5% of its weight
+is older than 500 iterations). It is kept in float64 on the training device, saved in every
+checkpoint (``"ema"``) and continued on ``--resume``; ``scripts/average_checkpoints.py --ema
+CKPT --out OUT`` writes it as a checkpoint of its own that ``hive.py eval`` and ``replay``
+read as any other.
 """
 
 from __future__ import annotations
@@ -34,8 +35,8 @@ class WeightEMA:
 
     def __init__(self, decay: float, source: Callable[[], dict], state: dict | None = None):
         if not 0 < decay < 1:
-            raise ValueError(f"--ema {decay} is invalid: give a decay between 0 and 1 (0.996 averages about "
-                             f"the last 250 iterations).")
+            raise ValueError(f"--ema {decay} is invalid: give a decay between 0 and 1 (0.996: a mean age of "
+                             f"about 250 iterations).")
         self.decay, self.source = decay, source
         self.updates = 0
         self.mean: dict[str, dict[str, torch.Tensor]] = {}

@@ -47,9 +47,9 @@ class TrainArgs:
     """Total PPO iterations of the run (a resumed run continues up to this count)."""
     ema: float | None = None
     """Keep a running average of the actor's and critic's weights with this decay per iteration
-    (0.996: about the last 250 iterations; ppo.ema), saved in every checkpoint and exported by
-    scripts/average_checkpoints.py --ema. A resumed run keeps its checkpoint's decay unless
-    this is given. None: no average."""
+    (0.996: a mean age of about 250 iterations; ppo.ema), saved in every checkpoint and exported
+    by scripts/average_checkpoints.py --ema. A resumed run keeps its checkpoint's decay unless
+    another is given (which starts a new average); it cannot be switched off. None: no average."""
     max_minutes: float | None = None
     """Stop, saving, once the run's training wall time (summed over resumes, the metrics'
     wall_s) reaches this many minutes, even before --iterations; None: no limit."""
@@ -236,8 +236,8 @@ def train(args: TrainArgs) -> Path:
         raise ConfigError(f"--max-minutes {args.max_minutes} is invalid: give a positive number of minutes, "
                           f"or leave it out for no time limit.")
     if args.ema is not None and not 0 < args.ema < 1:
-        raise ConfigError(f"--ema {args.ema} is invalid: give a decay between 0 and 1 (0.996 averages about the "
-                          f"last 250 iterations), or leave it out for no running average.")
+        raise ConfigError(f"--ema {args.ema} is invalid: give a decay between 0 and 1 (0.996: a mean age of about "
+                          f"250 iterations), or leave it out for no running average.")
     if not 0 <= args.seed < TRAIN_SEED_LIMIT:
         raise ConfigError(f"--seed {args.seed} is invalid: training seeds are 0 .. {TRAIN_SEED_LIMIT - 1} "
                           f"(higher ones are kept for evaluation).")
@@ -309,7 +309,7 @@ def train(args: TrainArgs) -> Path:
         state = None if ckpt is None else ckpt.get("ema")
         if is_main and state is not None and state.get("decay") != info["ema_decay"]:
             print(f"--ema {info['ema_decay']:g}: the checkpoint's average (decay {state['decay']:g}) is dropped; "
-                  f"a new one starts from this iteration's weights.")
+                  f"a new one starts from the weights after the next iteration.")
         runner.start_ema(info["ema_decay"], state)
 
     def on_sigint(signum, frame):

@@ -8,7 +8,9 @@ only A solves (b) and only B solves (c). McNemar's z = (b - c) / sqrt(b + c) say
 standard errors A's success rate is above B's on these levels (|z| > 2: a difference; the
 two rates' own binomial errors overstate the noise of a paired difference). The same split
 by whether the MacGuffin's straight line to the goal is blocked by a barrier (`open`,
-`blocked`), where the files carry `start_blocked`.
+`blocked`), where the files carry `start_blocked`. Where the files carry `steps`, also the
+mean episode length of each on the levels both solve (`steps_both`: which one is faster where
+both succeed).
 """
 
 from __future__ import annotations
@@ -34,14 +36,21 @@ def read_episodes(path: str | Path) -> dict[int, dict]:
     return rows
 
 
-def mcnemar(a: list[bool], b: list[bool]) -> dict:
-    """Paired successes a[i], b[i] of the same levels -> rates, discordant counts and z."""
+def mcnemar(a: list[bool], b: list[bool], steps_a: list[int] | None = None, steps_b: list[int] | None = None) -> dict:
+    """Paired successes a[i], b[i] of the same levels -> rates, discordant counts and z; with
+    the episodes' lengths, also their means over the levels both solve (None if none)."""
     only_a = sum(x and not y for x, y in zip(a, b))
     only_b = sum(y and not x for x, y in zip(a, b))
     n = len(a)
-    return {"levels": n, "success_a": sum(a) / n if n else None, "success_b": sum(b) / n if n else None,
-            "only_a": only_a, "only_b": only_b,
-            "z": (only_a - only_b) / math.sqrt(only_a + only_b) if only_a + only_b else 0.0}
+    out = {"levels": n, "success_a": sum(a) / n if n else None, "success_b": sum(b) / n if n else None,
+           "only_a": only_a, "only_b": only_b,
+           "z": (only_a - only_b) / math.sqrt(only_a + only_b) if only_a + only_b else 0.0}
+    if steps_a is not None and steps_b is not None:
+        both = [i for i in range(n) if a[i] and b[i]]
+        out["both"] = len(both)
+        out["steps_both"] = ([sum(steps_a[i] for i in both) / len(both), sum(steps_b[i] for i in both) / len(both)]
+                             if both else None)
+    return out
 
 
 def paired(path_a: str | Path, path_b: str | Path) -> dict:
@@ -58,12 +67,18 @@ def paired(path_a: str | Path, path_b: str | Path) -> dict:
         if w is not None:
             raise ValueError(f"{path_a} and {path_b} disagree on world {w}'s {key!r} ({a[w].get(key)} against "
                              f"{b[w].get(key)}): they are not the same levels (another --seed?).")
-    out = {"all": mcnemar([a[w]["success"] for w in worlds], [b[w]["success"] for w in worlds])}
+    has_steps = all("steps" in a[w] and "steps" in b[w] for w in worlds)
+
+    def test(ws: list[int]) -> dict:
+        steps = ([a[w]["steps"] for w in ws], [b[w]["steps"] for w in ws]) if has_steps else (None, None)
+        return mcnemar([a[w]["success"] for w in ws], [b[w]["success"] for w in ws], *steps)
+
+    out = {"all": test(worlds)}
     if all(isinstance(a[w].get("start_blocked"), bool) for w in worlds):
         for name, blocked in (("open", False), ("blocked", True)):
             ws = [w for w in worlds if a[w]["start_blocked"] == blocked]
             if ws:
-                out[name] = mcnemar([a[w]["success"] for w in ws], [b[w]["success"] for w in ws])
+                out[name] = test(ws)
     return out
 
 
@@ -81,8 +96,10 @@ def main() -> None:
         print(json.dumps(out))
         return
     for name, r in out.items():
+        steps = r.get("steps_both")
+        both = (f"; steps where both succeed ({r['both']}): A {steps[0]:.0f}, B {steps[1]:.0f}" if steps else "")
         print(f"{name}: {r['levels']} levels, A {r['success_a']:.3f}, B {r['success_b']:.3f}; "
-              f"only A {r['only_a']}, only B {r['only_b']}, McNemar z = {r['z']:.1f}")
+              f"only A {r['only_a']}, only B {r['only_b']}, McNemar z = {r['z']:.1f}{both}")
 
 
 if __name__ == "__main__":

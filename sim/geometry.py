@@ -13,6 +13,8 @@ import math
 import torch
 from torch import Tensor
 
+from sim.consts import constant
+
 
 def box_vertices(half_w: Tensor, half_h: Tensor, V: int) -> Tensor:
     """Vertices of axis-aligned boxes in their body frame, padded to V.
@@ -23,8 +25,8 @@ def box_vertices(half_w: Tensor, half_h: Tensor, V: int) -> Tensor:
     Returns:
         Shape: (2, ..., V), counter-clockwise from (-w, -h).
     """
-    sx = torch.tensor([-1.0, 1.0, 1.0, -1.0] + [-1.0] * (V - 4), device=half_w.device)
-    sy = torch.tensor([-1.0, -1.0, 1.0, 1.0] + [1.0] * (V - 4), device=half_w.device)
+    sx = constant((-1.0, 1.0, 1.0, -1.0) + (-1.0,) * (V - 4), half_w.device)
+    sy = constant((-1.0, -1.0, 1.0, 1.0) + (1.0,) * (V - 4), half_w.device)
     return torch.stack([half_w[..., None] * sx, half_h[..., None] * sy])
 
 

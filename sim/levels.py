@@ -15,6 +15,7 @@ from torch import Tensor
 
 from sim import geometry, path, rng
 from sim.config import SimConfig, ant_spawn_cell
+from sim.consts import constant
 from sim.state import Level
 
 # Streams of random draws, one name each (the values only need to differ).
@@ -53,7 +54,7 @@ def generate(cfg: SimConfig, world_id: Tensor, episode: Tensor, compiled: bool =
 
     # MacGuffin and goal: 3-6 units in from a random wall, the goal by the opposite wall.
     side = (draw(_SIDE, 1)[0] * 4).long().clamp(max=3)  # (B,)
-    wall = torch.tensor(_WALL_DIR, device=dev)[side].T  # (2, B)
+    wall = constant(_WALL_DIR, dev)[side].T  # (2, B)
     along = torch.stack([wall[1].abs(), wall[0].abs()])  # (2, B) unit vector along that wall
     span = L - cfg.start_wall_max
 
@@ -79,7 +80,7 @@ def generate(cfg: SimConfig, world_id: Tensor, episode: Tensor, compiled: bool =
     normal, offset, weight = normal.permute(0, 1, 3, 2), offset.permute(0, 2, 1), weight.permute(0, 2, 1)
 
     N, M = cfg.num_cubes, cfg.max_barriers
-    mass = torch.tensor([cfg.macguffin_mass] + [cfg.cube_mass] * N, device=dev)[:, None].expand(1 + N, B)
+    mass = constant((cfg.macguffin_mass,) + (cfg.cube_mass,) * N, dev)[:, None].expand(1 + N, B)
     mg_ipm = (mg_half[0] ** 2 + mg_half[1] ** 2)[None] / 3  # box: I / m = (w^2 + h^2) / 12, full sides
     ipm = torch.cat([mg_ipm, cube_inertia_per_mass], dim=0)  # (1 + N, B) inertia per unit mass
     inv_mass = torch.cat([1 / mass, mass.new_zeros(M, B)])  # barriers are static

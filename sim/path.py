@@ -22,16 +22,18 @@ import math
 import torch
 from torch import Tensor
 
+from sim.consts import constant
+
 EPS = 1e-3  # vertices sit this far outside their octagon, which segment tests shrink by as much
 FAR = 1e4  # "no path" (finite, so differences stay finite)
 SIDES = 8
 _ANGLE = [k * math.pi / 4 for k in range(SIDES)]  # plane normals: +x, then counter-clockwise
-_NORMAL = [(round(math.cos(a), 12), round(math.sin(a), 12)) for a in _ANGLE]
+_NORMAL = tuple((round(math.cos(a), 12), round(math.sin(a), 12)) for a in _ANGLE)
 
 
 def _normals(like: Tensor) -> Tensor:
     """The octagon's outward unit normals. Shape: (2, 8)."""
-    return torch.tensor(_NORMAL, dtype=like.dtype, device=like.device).T
+    return constant(_NORMAL, like.device, like.dtype).T
 
 
 def octagons(half: Tensor, active: Tensor, clearance: float) -> Tensor:

@@ -37,6 +37,7 @@ from torch import Tensor
 
 from sim import geometry
 from sim.config import SimConfig
+from sim.consts import constant
 from sim.state import State
 
 _EPS = 1e-9
@@ -298,7 +299,7 @@ def pair_separation(cfg: SimConfig, st: State, g: Geometry) -> tuple[Tensor, Ten
     I0, J0 = candidate_pairs(cfg)
     dev = g.verts.device
     cx, cy, hx, hy = bounding_boxes(g)
-    it, jt = torch.tensor(I0, device=dev), torch.tensor(J0, device=dev)
+    it, jt = constant(tuple(I0), dev), constant(tuple(J0), dev)
     sep = torch.maximum((cx[it] - cx[jt]).abs() - hx[it] - hx[jt], (cy[it] - cy[jt]).abs() - hy[it] - hy[jt])
     return torch.where(st.level.poly_active[it] & st.level.poly_active[jt], sep, math.inf), it, jt
 
@@ -334,8 +335,8 @@ def _box_sides(st: State, a: Tensor):
     half = lv.poly_local[:, :, 2]  # (2, K, B): box_vertices puts (+w, +h) at vertex 2
     fields = torch.stack([*st.poly_pos, *st.poly_rot, *half, lv.poly_inv_mass, lv.poly_inv_inertia])  # (8, K, B)
     px, py, c, s, hx, hy, wi, ii = take(fields, a, 1)  # (2, P, B) each, side i of each direction
-    sx = torch.tensor([-1.0, 1.0, 1.0, -1.0], device=px.device)[:, None]  # (V, 1) corner signs
-    sy = torch.tensor([-1.0, -1.0, 1.0, 1.0], device=px.device)[:, None]
+    sx = constant((-1.0, 1.0, 1.0, -1.0), px.device)[:, None]  # (V, 1) corner signs
+    sy = constant((-1.0, -1.0, 1.0, 1.0), px.device)[:, None]
     ux, uy = (hx * c)[:, :, None], (hx * s)[:, :, None]  # half extents along the body axes
     wx, wy = (-hy * s)[:, :, None], (hy * c)[:, :, None]
     corners = torch.stack([px[:, :, None] + sx * ux + sy * wx, py[:, :, None] + sx * uy + sy * wy])

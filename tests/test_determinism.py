@@ -100,3 +100,29 @@ def test_state_layout_is_the_same_after_steps_and_resets():
         for a in actions(3, cfg.num_ants, 14):  # past an episode end (12) and two refreshes (5)
             sim.step(a)
         assert [(tuple(x.shape), x.stride()) for x in flatten(sim.state)] == first
+
+
+def test_the_eager_step_makes_no_tensor_from_python_numbers_after_its_first(monkeypatch):
+    """On CUDA a tensor made from Python numbers is a host-to-device copy that syncs the host
+    (sim.consts): after a first step and reset, the eager step, resets and level generation
+    included, makes none. Both progress measures are played (the path one builds octagons)."""
+    made = []
+    real = torch.tensor
+
+    def counting(*args, **kwargs):
+        made.append(args[0] if args else kwargs.get("data"))
+        return real(*args, **kwargs)
+
+    for progress in ("straight", "path"):
+        cfg = CFG.replace(max_steps=3, progress_distance=progress)  # a reset every third step
+        sim = Sim(cfg, 2)
+        acts = actions(2, cfg.num_ants, 8)
+        for a in acts[:4]:  # the first episode and the first reset make the constants
+            sim.step(a)
+        monkeypatch.setattr(torch, "tensor", counting)
+        episodes = sim.state.level.episode.clone()
+        for a in acts[4:]:
+            sim.step(a)
+        monkeypatch.setattr(torch, "tensor", real)
+        assert (sim.state.level.episode > episodes).all()  # a reset happened while counting
+        assert made == [], f"the step made tensors from {made[:3]}"

@@ -59,9 +59,10 @@ def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
     assert "cannot be read as training runs" in capsys.readouterr().err
 
 
-def _episodes(path, successes, blocked):
-    path.write_text("".join(json.dumps({"world": w, "success": s, "steps": 10, "start_blocked": b}) + "\n"
-                            for w, (s, b) in enumerate(zip(successes, blocked))))
+def _episodes(path, successes, blocked, steps=None):
+    steps = steps or [10] * len(successes)
+    path.write_text("".join(json.dumps({"world": w, "success": s, "steps": n, "start_blocked": b}) + "\n"
+                            for w, (s, b, n) in enumerate(zip(successes, blocked, steps))))
     return path
 
 
@@ -87,6 +88,13 @@ def test_paired_evaluations_by_hand(tmp_path):
     assert out["open"]["z"] == pytest.approx(1.0)
     assert (out["blocked"]["only_a"], out["blocked"]["only_b"], out["blocked"]["z"]) == (1, 1, 0.0)
     assert pr.paired(a, a)["all"]["z"] == 0.0  # no discordant level
+    assert (out["all"]["both"], out["all"]["steps_both"]) == (1, [10, 10])  # only world 0 is solved by both
+    fast = _episodes(tmp_path / "f.jsonl", [True, True, True, False, True], blocked, [100, 300, 200, 1000, 500])
+    slow = _episodes(tmp_path / "s.jsonl", [True, False, True, True, True], blocked, [400, 1000, 600, 50, 900])
+    out = pr.paired(fast, slow)  # worlds 0, 2 and 4 solved by both
+    assert out["all"]["both"] == 3 and out["all"]["steps_both"] == pytest.approx([800 / 3, 1900 / 3])
+    assert out["open"]["steps_both"] == [100, 400] and out["blocked"]["steps_both"] == [350, 750]
+    assert pr.paired(fast, _episodes(tmp_path / "n.jsonl", [False] * 5, blocked))["all"]["steps_both"] is None
     short = _episodes(tmp_path / "c.jsonl", [True] * 4, blocked[:4])
     with pytest.raises(ValueError, match="hold different worlds"):
         pr.paired(a, short)

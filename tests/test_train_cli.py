@@ -149,7 +149,14 @@ def test_the_running_weight_average_follows_its_formula_across_a_resume_and_expo
     actor, _, _ = load_policy(tmp_path / "ema.pt")
     torch.testing.assert_close(actor.state_dict()["pool.query"], out["actor_state_dict"]["pool.query"])
 
+    r = train(tmp_path, "--run", "e", "--iterations", "4", "--resume", "--ema", "0.5")  # another decay: a new average
+    assert r.returncode == 0 and "the checkpoint's average (decay 0.75) is dropped" in r.stdout, r.stderr[-2000:]
+    last = load_checkpoint(tmp_path / "e" / "latest.pt")
+    assert (last["ema"]["decay"], last["ema"]["updates"]) == (0.5, 1)
+    assert torch.equal(last["ema"]["actor_state_dict"]["pool.query"], last["actor_state_dict"]["pool.query"].double())
+
     r = train(tmp_path, "--run", "plain", "--iterations", "1")
+    assert r.returncode == 0, r.stderr[-2000:]
     r = run("--ema", str(tmp_path / "plain" / "latest.pt"), "--out", str(tmp_path / "none.pt"))
     assert r.returncode == 1 and "holds no running weight average; train with --ema DECAY" in r.stderr
     assert not (tmp_path / "none.pt").exists()
