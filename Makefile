@@ -92,8 +92,9 @@ train-hive-2h: $(STAMP)
 
 # The recurrent model's 2 hours from scratch in fp32, as train-hive-2h but with the std left
 # free (capped, the recurrent model learned far more slowly: train-hive-lstm-maxstd) and a
-# running weight average kept (--ema 0.996, about the last 250 iterations), evaluated beside
-# the final weights and the mean of the last 21 checkpoints (README, "The 2 hours from scratch").
+# running weight average kept (--ema 0.996: a mean age of about 250 iterations), evaluated beside
+# the final weights and the mean of the last 21 checkpoints (README, "The recurrent model's 2
+# hours from scratch").
 train-hive-lstm-2h: ITERS = 5000
 train-hive-lstm-2h: PRECISION = --no-bf16
 train-hive-lstm-2h: $(STAMP)

@@ -253,12 +253,12 @@ def _disc_polygon(g: Geometry, px: Tensor, py: Tensor):
     return nx, ny, s, qx, qy
 
 
-def candidate_pairs(cfg: SimConfig) -> tuple[list[int], list[int]]:
+def candidate_pairs(cfg: SimConfig) -> tuple[tuple[int, ...], tuple[int, ...]]:
     """Polygon slot pairs (i < j) that can touch: i dynamic (MacGuffin or cube), j any later
     slot. Barriers are static and never touch each other, so no pair of two is a candidate."""
     K, dyn = cfg.num_polygons, 1 + cfg.num_cubes
     pairs = [(i, j) for i in range(dyn) for j in range(i + 1, K)]
-    return [i for i, _ in pairs], [j for _, j in pairs]
+    return tuple(i for i, _ in pairs), tuple(j for _, j in pairs)
 
 
 def take(x: Tensor, slot: Tensor, axis: int, selects: bool | None = None) -> Tensor:
@@ -299,7 +299,7 @@ def pair_separation(cfg: SimConfig, st: State, g: Geometry) -> tuple[Tensor, Ten
     I0, J0 = candidate_pairs(cfg)
     dev = g.verts.device
     cx, cy, hx, hy = bounding_boxes(g)
-    it, jt = constant(tuple(I0), dev), constant(tuple(J0), dev)
+    it, jt = constant(I0, dev), constant(J0, dev)
     sep = torch.maximum((cx[it] - cx[jt]).abs() - hx[it] - hx[jt], (cy[it] - cy[jt]).abs() - hy[it] - hy[jt])
     return torch.where(st.level.poly_active[it] & st.level.poly_active[jt], sep, math.inf), it, jt
 
