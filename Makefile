@@ -2,8 +2,8 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-lstm-2h train-hive-lstm \
-	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 save-run publish table team-size plots render demo clean
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm \
+	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -90,6 +90,14 @@ train-hive-2h: PRECISION = --no-bf16
 train-hive-2h: $(STAMP)
 	$(call train_run,hive-2h,--model hive --max-std 1.0 --max-minutes 120)
 
+# train-hive-2h for 100 minutes, with the std's cap lowered from 1 to 0.1 between 50% and 80%
+# of them (log-linear, then held), so that the greedy means the protocol plays are what the last
+# part of training acted by, and with a running weight average (README, "Greedy and sampled actions").
+train-hive-anneal: ITERS = 5000
+train-hive-anneal: PRECISION = --no-bf16
+train-hive-anneal: $(STAMP)
+	$(call train_run,hive-anneal,--model hive --max-std 1.0 --max-minutes 100 --ema 0.996 --anneal-std 0.1 --anneal-window 0.5 0.8)
+
 # The recurrent model's 2 hours from scratch in fp32, as train-hive-2h but with the std left
 # free (capped, the recurrent model learned far more slowly: train-hive-lstm-maxstd) and a
 # running weight average kept (--ema 0.996: a mean age of about 250 iterations), evaluated beside
@@ -165,6 +173,31 @@ ablate-pooling-seed2: ITERS = 1453
 ablate-pooling-seed2: SEED = 2
 ablate-pooling-seed2: $(STAMP)
 	$(call train_run,pool-max-seed2,--model hive --pooling max)
+
+# The protocol's levels (1000, seed 5) played with other actions than its greedy means
+# (hive.py eval --actions): name:checkpoint:actions:team sizes, one eval per size (a sampled run's
+# noise depends on the world's ant slots, so sizes are not batched), written to
+# results/eval/<name>-<actions>_ants<A>.json and _episodes.jsonl (README, "Greedy and sampled actions").
+ACTION_EVALS ?= \
+	hive-anneal:results/runs/hive-anneal/latest.pt:mean,sample:5,8 \
+	hive-anneal-ema:results/runs/hive-anneal/ema_2643.pt:mean,sample:5,8 \
+	hive-anneal-avg:results/runs/hive-anneal/avg_2150-2643.pt:mean,sample:5,8 \
+	hive-2h:results/runs/hive-2h/latest.pt:sample,expected:5,8 \
+	hive-2h-avg:results/runs/hive-2h/avg_2950-3450.pt:sample,expected:5,8 \
+	hive-lstm-2h:results/runs/hive-lstm-2h/latest.pt:sample,expected:5,8 \
+	hive-lstm-2h-ema:results/runs/hive-lstm-2h/ema_2664.pt:sample,expected:5,8
+eval-actions: $(STAMP)
+	@for spec in $(ACTION_EVALS); do \
+		set -- $$(echo $$spec | tr : ' '); name=$$1; ckpt=$$2; acts=$$3; sizes=$$4; \
+		for act in $$(echo $$acts | tr , ' '); do for a in $$(echo $$sizes | tr , ' '); do \
+			out=results/eval/$${name}-$${act}_ants$${a}; \
+			[ -f $$ckpt ] || { echo "skipped $$name: no $$ckpt"; continue; }; \
+			echo "$$name ($$ckpt), $$act actions, $$a ants -> $$out.json"; \
+			$(PY) hive.py eval --ckpt $$ckpt --ants $$a --episodes 1000 --seed 5 --actions $$act --json \
+				--out $${out}_episodes.jsonl > $$out.json.tmp && mv $$out.json.tmp $$out.json \
+				|| { rm -f $$out.json.tmp; exit 1; }; \
+		done; done; \
+	done
 
 # Copy a run's checkpoint and metrics into results/runs/RUN/ (to commit, so a fresh clone
 # continues it); `publish` also ships it as results/checkpoints/RUN.pt (what `make table` reads),

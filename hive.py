@@ -108,12 +108,13 @@ class Bench:
 @dataclass
 class Eval:
     """The paper's protocol: one greedy episode of up to 1000 steps in each of --episodes
-    parallel worlds, on held-out levels; success rate, worlds completed, average time left."""
+    parallel worlds, on held-out levels; success rate, worlds completed, average time left
+    (--actions plays a checkpoint's other actions on the same levels, outside the protocol)."""
 
     ckpt: str | None = None
     """Checkpoint written by `hive.py train` (a run's latest.pt or model_<it>.pt)."""
     policy: Literal["checkpoint", "scripted", "random"] = "checkpoint"
-    """Who plays: the checkpoint's greedy actor, or (no --ckpt) a reference without learning:
+    """Who plays: the checkpoint's actor (see --actions), or (no --ckpt) a reference without learning:
     the scripted push of eval.policies, or uniform random actions, on the default world."""
     ants: str = ""
     """Team size(s): 8, a range 1-16 or a list 5,8 (default: as trained)."""
@@ -136,6 +137,11 @@ class Eval:
     """Fewest barriers a level gets (default: as trained)."""
     cubes: int | None = None
     """Movable cubes (default: as trained, 5)."""
+    actions: Literal["mean", "expected", "sample"] = "mean"
+    """How the checkpoint's Gaussian N(m, s^2) becomes actions: the protocol's greedy mean m;
+    'expected', the mean of the clipped action the world executes, E[clip(a, -1, 1)]
+    (deterministic too); or 'sample', drawn as in training (noise seeded by --seed; it depends
+    on the device, and a list of team sizes is then played one size at a time)."""
 
 
 @dataclass
@@ -256,6 +262,9 @@ def run_eval(args: Eval) -> dict:
         raise ConfigError(f"--seed ({args.seed}) must be >= 0.")
     if (args.policy == "checkpoint") == (args.ckpt is None):
         raise ConfigError("give --ckpt (a trained model) or --policy scripted|random (a reference), not both or neither.")
+    if args.actions != "mean" and args.ckpt is None:
+        raise ConfigError(f"--actions {args.actions} is for a checkpoint's Gaussian; give --ckpt with it "
+                          "(the scripted and random policies take --actions mean).")
     info = load_checkpoint(args.ckpt)["infos"]["hive"] if args.ckpt else None
     trained_ants = info["num_ants"] if info else SimConfig().num_ants
     sizes = parse_team_sizes(args.ants) if args.ants else [trained_ants]
@@ -264,12 +273,14 @@ def run_eval(args: Eval) -> dict:
     # compiled step is built once (the active ants start as in a world of their own size); not
     # for a model that observes agent ids, which are scaled by the slot count
     ids = bool(info and info["sim"].get("agent_id_obs"))
-    slots = max(sizes) if len(sizes) > 1 and not ids else None
+    # or for sampled actions, whose noise would depend on the slot count
+    slots = max(sizes) if len(sizes) > 1 and not ids and args.actions != "sample" else None
     results = []
     for A in sizes:
         if args.ckpt:
             r, ep = evaluate_checkpoint(args.ckpt, A, args.episodes, args.seed, args.device, args.compile,
-                                        progress=not args.json, slots=slots, **conditions)
+                                        progress=not args.json, slots=slots,
+                                        actions=args.actions, **conditions)
         else:
             sim = evaluation_config(SimConfig(), A, args.seed, **conditions)
             policy = scripted_policy(sim) if args.policy == "scripted" else random_policy(args.seed)
@@ -284,7 +295,7 @@ def run_eval(args: Eval) -> dict:
                 path = f"{stem}_ants{A}.{suffix}" if dot else f"{args.out}_ants{A}"
             write_rows(path, ep.to_rows())
         if not args.json:
-            who = r["model"] + (f" ({r['pooling']})" if r["pooling"] else "")
+            who = r["model"] + (f" ({r['pooling']})" if r["pooling"] else "") + (f", {args.actions} actions" if args.actions != "mean" else "")
             print(f"{who}, {A} ants, seed {args.seed}: success {r['success_rate']:.3f} "
                   f"({r['completed']} / {r['episodes']}), avg. time left {r['avg_time_left']:.4f}, "
                   f"final distance {r['mean_final_distance']:.2f}, progress {r['mean_progress']:.3f}; by barriers: "

@@ -60,9 +60,42 @@ def scripted_policy(cfg: SimConfig) -> Policy:
     return act
 
 
-def actor_policy(actor) -> Policy:
-    """A trained actor (ppo.checkpoint.load_policy): greedy actions."""
+ACTIONS = ("mean", "expected", "sample")
+"""How a trained actor's Gaussian N(m, s^2) becomes the action (the world clips to [-1, 1]):
+'mean' is the protocol's greedy m; 'expected' the mean of the action the world executes,
+E[clip(a, -1, 1)] per dimension (deterministic; clip(m) as s -> 0, 2 Phi(m / s) - 1 as
+s -> inf); 'sample' draws a ~ N(m, s^2) as in training."""
+
+
+def clipped_gaussian_mean(m: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
+    """E[clip(X, -1, 1)] for X ~ N(m, s^2), elementwise (s > 0, broadcast with m).
+
+    With a = (-1 - m) / s and b = (1 - m) / s: P(X < -1) = Phi(a), P(X > 1) = Phi(-b), and
+    the part in between contributes m (Phi(b) - Phi(a)) + s (phi(a) - phi(b)).
+    """
+    a, b = (-1 - m) / s, (1 - m) / s
+    Pa, Pb = torch.special.ndtr(a), torch.special.ndtr(b)
+    pdf = lambda z: torch.exp(-0.5 * z * z) * 0.3989422804014327  # noqa: E731  standard normal density
+    return torch.special.ndtr(-b) - Pa + m * (Pb - Pa) + s * (pdf(a) - pdf(b))
+
+
+def actor_policy(actor, actions: str = "mean", seed: int = 0) -> Policy:
+    """A trained actor (ppo.checkpoint.load_policy) playing by ``actions`` (see ACTIONS);
+    'sample' draws its noise from a generator of ``seed`` on the observations' device."""
+    if actions not in ACTIONS:
+        raise ValueError(f"actions = {actions!r} is not one of {', '.join(ACTIONS)}.")
+    gen: list[torch.Generator] = []
+
     def act(obs: TensorDict, st: State) -> torch.Tensor:
         B, A = obs["mask"].shape
-        return actor(obs).view(B, A, 3)
+        mean = actor(obs).view(B, A, 3)
+        if actions == "mean":
+            return mean
+        d = actor.distribution
+        std = d.log_std.clamp(d.min_log_std, d.max_log_std).exp().to(mean.dtype)  # (3,)
+        if actions == "expected":
+            return clipped_gaussian_mean(mean, std)
+        if not gen:
+            gen.append(torch.Generator(device=mean.device).manual_seed(seed))
+        return mean + std * torch.randn(mean.shape, generator=gen[0], device=mean.device, dtype=mean.dtype)
     return act

@@ -85,7 +85,7 @@ def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | to
 
     Args:
         policy: (obs, state) -> actions (B, A, 3); `eval.policies.actor_policy` for a trained
-            actor (greedy).
+            actor.
         reset: called as reset() at the start and reset(done) after each step (a recurrent
             actor's `reset`), if given.
         active: play with only the first ``active`` of the sim's ant slots (the rest masked
@@ -145,11 +145,14 @@ def evaluation_config(trained: SimConfig, num_ants: int, seed: int, barriers: in
 
 def evaluate_checkpoint(path: str | Path, num_ants: int | None, episodes: int, seed: int,
                         device: str | torch.device = "cpu", compile: bool = False, progress: bool = True,
-                        slots: int | None = None, **conditions) -> tuple[dict, Episodes]:
+                        slots: int | None = None, actions: str = "mean",
+                        **conditions) -> tuple[dict, Episodes]:
     """The protocol for one checkpoint and team size (None: as trained).
 
     With ``slots`` (>= the team size; HIVE models only) the world has that many ant slots
     and only the team's are active, so evaluating many team sizes compiles one step.
+    ``actions`` (eval.policies.ACTIONS): the protocol's greedy 'mean', or 'expected' or
+    'sample' (noise seeded by ``seed``).
 
     Returns:
         (summary with ants, model, pooling and seed added, per-world episodes).
@@ -159,9 +162,10 @@ def evaluate_checkpoint(path: str | Path, num_ants: int | None, episodes: int, s
     actor, model, trained = load_policy(path, slots or num_ants, device)
     team = trained.num_ants if num_ants is None else num_ants
     sim = evaluation_config(trained, slots or team, seed, **conditions)
-    ep = run_episodes(actor_policy(actor), sim, episodes, device, compile, progress=progress, reset=actor.reset,
-                      active=team if slots else None)
+    ep = run_episodes(actor_policy(actor, actions, seed), sim, episodes, device, compile, progress=progress,
+                      reset=actor.reset, active=team if slots else None)
     return {"ants": team, "model": model.model, "pooling": model.pooling, "seed": seed,
+            "actions": actions,
             **summarize(ep, sim.max_steps)}, ep
 
 

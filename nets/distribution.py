@@ -14,6 +14,8 @@ import torch.nn as nn
 from rsl_rl.modules.distribution import Distribution
 
 _LOG_SQRT_2PI = 0.5 * math.log(2 * math.pi)
+MIN_STD = 1e-3
+"""The std's default lower clamp (keeps the log-probability finite)."""
 
 
 class AntGaussian(Distribution):
@@ -28,7 +30,7 @@ class AntGaussian(Distribution):
             it growing.
     """
 
-    def __init__(self, output_dim: int, init_std: float = 1.0, min_std: float = 1e-3,
+    def __init__(self, output_dim: int, init_std: float = 1.0, min_std: float = MIN_STD,
                  max_std: float | None = None) -> None:
         super().__init__(output_dim)
         if not init_std > min_std > 0 or (max_std is not None and not max_std >= init_std):

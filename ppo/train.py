@@ -22,6 +22,7 @@ import tyro
 from rsl_rl.runners import OnPolicyRunner
 
 from nets.config import ModelConfig
+from nets.distribution import MIN_STD
 from ppo.checkpoint import FORMAT, CheckpointError, configs, load_checkpoint, save_atomic
 from ppo.config import PPOConfig, runner_dict
 from ppo.curriculum import Curriculum, CurriculumConfig
@@ -50,6 +51,16 @@ class TrainArgs:
     (0.996: a mean age of about 250 iterations; ppo.ema), saved in every checkpoint and exported
     by scripts/average_checkpoints.py --ema. A resumed run keeps its checkpoint's decay unless
     another is given (which starts a new average); it cannot be switched off. None: no average."""
+    anneal_std: float | None = None
+    """Lower the cap on the action std to this value during --anneal-window, log-linearly from
+    the model's --max-std (which it needs), and hold it there: the protocol plays the greedy
+    means, which a policy trained under wide noise does not act well by (README, "Greedy and
+    sampled actions"). Progress through the run is the larger of iterations / --iterations and
+    training time / --max-minutes. The cap never rises within a run, also when a resume raises
+    those limits. Kept in the checkpoint for --resume; None: no annealing."""
+    anneal_window: tuple[float, float] | None = None
+    """Fractions of the run between which --anneal-std lowers the cap (default 0.5 0.8, or on
+    --resume the checkpoint's)."""
     max_minutes: float | None = None
     """Stop, saving, once the run's training wall time (summed over resumes, the metrics'
     wall_s) reaches this many minutes, even before --iterations; None: no limit."""
@@ -103,15 +114,23 @@ class _StopRequested(Exception):
     pass
 
 
+def std_cap(progress: float, start: float, final: float, window: tuple[float, float]) -> float:
+    """The action std's cap at ``progress`` (0..1) of a run annealing it from ``start`` to
+    ``final``: start before window[0], final after window[1], log-linear in between."""
+    a, b = window
+    t = min(max((progress - a) / (b - a), 0.0), 1.0)
+    return math.exp((1 - t) * math.log(start) + t * math.log(final))
+
+
 class HiveRunner(OnPolicyRunner):
     """rsl-rl's runner, saving atomically with our configs inside, plus a metrics file."""
 
     def __init__(self, env: HiveEnv, info: dict, run_dir: Path | None, device: str,
                  env_steps: int = 0, wall_s: float = 0.0, compile_networks: bool = False,
-                 max_wall_s: float | None = None):
+                 max_wall_s: float | None = None, iterations: int | None = None):
         self.info = info
         self.env_steps, self.wall_s = env_steps, wall_s
-        self.max_wall_s = max_wall_s
+        self.max_wall_s, self.iterations = max_wall_s, iterations
         model, ppo = ModelConfig(**info["model"]), PPOConfig(**info["ppo"])
         super().__init__(env, runner_dict(model, ppo, info["run"], compile_networks),
                          log_dir=str(run_dir) if run_dir else None, device=device)
@@ -133,6 +152,31 @@ class HiveRunner(OnPolicyRunner):
         same = state is not None and state.get("decay") == decay
         self.ema = WeightEMA(decay, self.alg.save, state if same else None)
 
+    def _anneal_std(self, it: int) -> float | None:
+        """--anneal-std, after iteration ``it``: set the cap for the next rollout and its update,
+        and clip the std parameter to it (so a checkpoint holds the std its next rollout acts
+        by); returns the cap (the metrics' std_cap), or None when not annealing."""
+        final = self.info.get("anneal_std")
+        if final is None:
+            return None
+        progress = (it + 1) / self.iterations if self.iterations else 0.0
+        if self.max_wall_s:
+            progress = max(progress, self.wall_s / self.max_wall_s)
+        cap = std_cap(progress, self.info["model"]["max_std"], final, tuple(self.info["anneal_window"]))
+        cap = min(cap, self.info.get("std_cap", cap))  # never back up, e.g. after a resume with more time
+        if _distributed():  # each rank has its own clock: all take the lowest cap, so their weights agree
+            t = torch.tensor([cap], dtype=torch.float64, device=self.device)
+            torch.distributed.all_reduce(t, op=torch.distributed.ReduceOp.MIN)
+            cap = float(t.item())
+        self.info["std_cap"] = cap
+        if cap >= self.info["model"]["max_std"]:  # before the window: the model's own cap, untouched
+            return cap
+        dist = getattr(self.alg, "_raw_actor", self.alg.actor).distribution
+        dist.max_log_std = math.log(cap)
+        with torch.no_grad():
+            dist.log_std.clamp_(max=dist.max_log_std)
+        return cap
+
     def save(self, path: str, infos: dict | None = None) -> None:
         saved = self.alg.save()
         saved["iter"] = self.current_learning_iteration
@@ -151,8 +195,6 @@ class HiveRunner(OnPolicyRunner):
 
     def _record(self, it: int, loss_dict: dict, stats_dict: dict) -> None:
         """After each update: append one metrics row; stop here if Ctrl-C asked to."""
-        if self.ema is not None:
-            self.ema.update()
         now = time.perf_counter()
         totals = self.env.totals.clone()
         delta = totals - self._last_totals
@@ -163,6 +205,9 @@ class HiveRunner(OnPolicyRunner):
         self._last_totals, self._last_time = totals, now
         self.env_steps += int(d["env_steps"])
         self.wall_s += dt
+        cap = self._anneal_std(it)
+        if self.ema is not None:
+            self.ema.update()
         stage = self.curriculum.stage
         if self.curriculum.update(d["episodes"], d["successes"]):
             knobs = self.curriculum.knobs(self.env.cfg.arena_half)
@@ -185,6 +230,7 @@ class HiveRunner(OnPolicyRunner):
                 **{f"loss_{k}": v for k, v in loss_dict.items()},
                 "learning_rate": stats_dict.get("Optimizer/learning_rate"),
                 "policy_std": stats_dict.get("Model/mean_policy_std"),
+                **({"std_cap": cap} if cap is not None else {}),
             }
             with open(self.run_dir / "metrics.jsonl", "a") as f:
                 f.write(json.dumps(row) + "\n")
@@ -268,6 +314,22 @@ def train(args: TrainArgs) -> Path:
                 "worlds": args.worlds, "seed": args.seed}
     if args.ema is not None:
         info["ema_decay"] = args.ema
+    if args.anneal_window is not None and args.anneal_std is None and info.get("anneal_std") is None:
+        raise ConfigError("--anneal-window sets when --anneal-std lowers the std's cap; give --anneal-std with it.")
+    if args.anneal_std is not None or args.anneal_window is not None:
+        final = args.anneal_std if args.anneal_std is not None else info["anneal_std"]
+        a, b = args.anneal_window or info.get("anneal_window") or (0.5, 0.8)
+        max_std = info["model"].get("max_std")
+        if max_std is None or not MIN_STD <= final <= max_std:
+            raise ConfigError(f"--anneal-std {final} is invalid: it lowers the cap set by --max-std "
+                              f"(here {max_std}), so it needs --max-std and a value in [{MIN_STD:g}, --max-std].")
+        if not 0 <= a < b <= 1:
+            raise ConfigError(f"--anneal-window {a:g} {b:g} is invalid: give two fractions of the run, "
+                              f"0 <= start < end <= 1.")
+        info["anneal_std"], info["anneal_window"] = final, [a, b]
+    if info.get("anneal_std") is not None and args.compile_networks:
+        raise ConfigError("--anneal-std changes the std's cap, a constant of the compiled actor, so it cannot "
+                          "run with --compile-networks; leave that flag out.")
 
     _, _, sim = configs({"infos": {"hive": info}})
     done_iterations = 0 if ckpt is None else ckpt["iter"] + 1
@@ -298,13 +360,14 @@ def train(args: TrainArgs) -> Path:
     runner = HiveRunner(env, info, run_dir if is_main else None, device,
                         env_steps=0 if ckpt is None else info["env_steps"],
                         wall_s=0.0 if ckpt is None else info["wall_s"], compile_networks=args.compile_networks,
-                        max_wall_s=max_wall_s)
+                        max_wall_s=max_wall_s, iterations=args.iterations)
     if ckpt is not None:
         runner.alg.load(ckpt, None, strict=True)
         runner.current_learning_iteration = ckpt["iter"]
         if is_main:
             _prune_metrics(run_dir / "metrics.jsonl", ckpt["iter"])
         print(f"resuming run {args.run!r} after iteration {ckpt['iter']} ({info['env_steps']:,} env-steps so far)")
+    runner._anneal_std(done_iterations - 1)  # a resumed run's rollouts and updates keep its cap
     if info.get("ema_decay") is not None:
         state = None if ckpt is None else ckpt.get("ema")
         if is_main and state is not None and state.get("decay") != info["ema_decay"]:

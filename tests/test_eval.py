@@ -156,3 +156,64 @@ def test_averaged_checkpoints_hold_the_mean_weights_and_evaluate(ckpts, capsys, 
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["episodes"] == 6
     with pytest.raises(ValueError, match="holds another model"):
         avg.average([ckpts["mlp"], ckpts["hive"]])
+
+
+def test_the_clipped_gaussian_mean_matches_its_limits_and_a_monte_carlo_estimate():
+    from eval.policies import clipped_gaussian_mean
+    m = torch.tensor([-3.0, -1.0, -0.4, 0.0, 0.3, 0.9, 2.5], dtype=torch.float64)
+    for s in (0.05, 0.5, 1.0, 3.0):
+        x = (m[:, None] + s * torch.randn(len(m), 400_000, dtype=torch.float64,
+                                            generator=torch.Generator().manual_seed(0))).clamp(-1, 1)
+        torch.testing.assert_close(clipped_gaussian_mean(m, torch.tensor(s, dtype=torch.float64)), x.mean(1),
+                                   atol=6e-3 * max(s, 0.2), rtol=0)
+    tiny, huge = torch.tensor(1e-9, dtype=torch.float64), torch.tensor(1e4, dtype=torch.float64)
+    torch.testing.assert_close(clipped_gaussian_mean(m, tiny), m.clamp(-1, 1))  # s -> 0: clip(m)
+    torch.testing.assert_close(clipped_gaussian_mean(m * 1e3, huge), 2 * torch.special.ndtr(m * 0.1) - 1,
+                               atol=1e-6, rtol=0)  # s -> inf: 2 Phi(m / s) - 1
+    assert clipped_gaussian_mean(torch.tensor(0.0), torch.tensor(2.0)) == 0  # symmetric
+
+
+def test_eval_actions_mean_expected_and_sample(ckpts, capsys, tmp_path):
+    """--actions: sampling is seeded (same seed, same result; another seed may differ per
+    episode), 'expected' is deterministic, and each is reported in the summary."""
+    def run(*extra, out=None):
+        argv = ["eval", "--ckpt", ckpts["hive"], *FAST, *extra] + (["--out", str(out)] if out else [])
+        assert hive.main(argv) == 0
+        return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+    greedy = run(out=tmp_path / "g.jsonl")
+    assert greedy["actions"] == "mean"
+    a, b = run("--actions", "sample", out=tmp_path / "a.jsonl"), run("--actions", "sample", out=tmp_path / "b.jsonl")
+    assert a == b and a["actions"] == "sample"
+    assert (tmp_path / "a.jsonl").read_text() == (tmp_path / "b.jsonl").read_text()
+    assert (tmp_path / "a.jsonl").read_text() != (tmp_path / "g.jsonl").read_text()  # the noise reached the world
+    e1, e2 = run("--actions", "expected"), run("--actions", "expected")
+    assert e1 == e2 and e1["actions"] == "expected"
+    assert hive.main(["eval", "--policy", "random", *FAST, "--actions", "sample"]) == 2
+    err = capsys.readouterr().err
+    assert "--actions sample is for a checkpoint's Gaussian" in err and err.count("\n") == 1
+
+
+def test_actor_policy_actions_are_the_mean_its_clipped_expectation_or_seeded_draws(ckpts):
+    from eval.policies import actor_policy, clipped_gaussian_mean
+    from ppo.checkpoint import load_policy
+    from sim.env import HiveEnv
+
+    actor, _, sim = load_policy(ckpts["hive"])
+    env = HiveEnv(sim, 4, compile=False)
+    obs = env.get_observations()
+    with torch.no_grad():
+        actor.distribution.log_std.fill_(0.0)  # std 1 in every dimension
+    with torch.inference_mode():
+        mean = actor_policy(actor, "mean")(obs, env.sim.state)
+        exp = actor_policy(actor, "expected")(obs, env.sim.state)
+        s1 = actor_policy(actor, "sample", seed=3)(obs, env.sim.state)
+        s2 = actor_policy(actor, "sample", seed=3)(obs, env.sim.state)
+        s3 = actor_policy(actor, "sample", seed=4)(obs, env.sim.state)
+    assert mean.shape == (4, sim.num_ants, 3)
+    torch.testing.assert_close(exp, clipped_gaussian_mean(mean, torch.ones(3)))
+    assert torch.equal(s1, s2) and not torch.equal(s1, s3)
+    noise = s1 - mean  # standard normal draws
+    assert 0.3 < noise.std() < 3 and not torch.equal(s1, mean)
+    with pytest.raises(ValueError, match="actions = 'greedy' is not one of mean, expected, sample"):
+        actor_policy(actor, "greedy")

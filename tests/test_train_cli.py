@@ -74,6 +74,12 @@ def test_ctrl_c_finishes_the_iteration_and_saves(tmp_path):
     (["--device", "cuda:0"], "no CUDA device"),
     (["--max-minutes", "0"], "--max-minutes 0.0 is invalid"),
     (["--ema", "1"], "--ema 1.0 is invalid: give a decay between 0 and 1"),
+    (["--anneal-std", "0.1"], "--anneal-std 0.1 is invalid: it lowers the cap set by --max-std (here None)"),
+    (["--anneal-std", "2", "--max-std", "1"], "--anneal-std 2.0 is invalid"),
+    (["--anneal-std", "1e-4", "--max-std", "1"], "a value in [0.001, --max-std]"),
+    (["--anneal-std", "0.1", "--max-std", "1", "--anneal-window", "0.8", "0.5"], "--anneal-window 0.8 0.5 is invalid"),
+    (["--anneal-window", "0.2", "0.5"], "give --anneal-std with it"),
+    (["--anneal-std", "0.1", "--max-std", "1", "--compile-networks"], "cannot run with --compile-networks"),
 ])
 def test_bad_train_flags_are_one_sentence(tmp_path, capsys, argv, message):
     if "cuda" in argv[-1] and torch.cuda.is_available():
@@ -190,3 +196,32 @@ def test_a_fresh_run_drops_what_a_killed_attempt_wrote_before_its_first_checkpoi
     rows = metrics(run)
     assert [m["iteration"] for m in rows] == [0] and rows[0]["env_steps"] == 4 * 2  # this run's row only
     assert "--old-flags" not in (run / "command.txt").read_text()
+
+
+def test_std_cap_is_log_linear_inside_its_window():
+    from ppo.train import std_cap
+    w = (0.5, 0.75)
+    assert std_cap(0.0, 1.0, 0.01, w) == 1.0 and std_cap(0.5, 1.0, 0.01, w) == 1.0
+    assert std_cap(0.625, 1.0, 0.01, w) == pytest.approx(0.1)  # half way in log: sqrt(1 * 0.01)
+    assert std_cap(0.75, 1.0, 0.01, w) == pytest.approx(0.01) and std_cap(1.5, 1.0, 0.01, w) == pytest.approx(0.01)
+
+
+def test_annealing_lowers_the_std_the_checkpoints_hold_and_never_raises_it_on_a_resume(tmp_path):
+    """--max-std 1 --anneal-std 0.25 over the whole run of 2 iterations: the cap after
+    iteration 0 (progress 1/2) is sqrt(0.25) = 0.5, then 0.25. Resumed to 3 iterations, the
+    schedule alone would give 0.25 ** (2/3) = 0.40 after iteration 1; the cap stays at 0.25."""
+    r = train(tmp_path, "--run", "a", "--max-std", "1", "--anneal-std", "0.25", "--anneal-window", "0", "1",
+              "--iterations", "2")
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = train(tmp_path, "--run", "a", "--iterations", "3", "--resume")  # the schedule comes from the checkpoint
+    assert r.returncode == 0, r.stderr[-2000:]
+    m = metrics(tmp_path / "a")
+    caps = [0.5, 0.25, 0.25]  # set after each iteration, for the next rollout
+    assert [row["std_cap"] for row in m] == pytest.approx(caps)
+    for i, cap in enumerate(caps):
+        ck = load_checkpoint(tmp_path / "a" / f"model_{i}.pt")
+        std = ck["actor_state_dict"]["distribution.log_std"].exp()
+        assert (std <= cap * (1 + 1e-6)).all() and (std > 0.5 * cap).all()
+        assert ck["infos"]["hive"]["anneal_std"] == 0.25 and ck["infos"]["hive"]["std_cap"] == pytest.approx(cap)
+    # each update ran under the cap set before its rollout (its reported std is at most that)
+    assert m[0]["policy_std"] <= 1 + 1e-6 and all(m[i]["policy_std"] <= caps[i - 1] * (1 + 1e-6) for i in (1, 2))
