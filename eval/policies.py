@@ -91,8 +91,7 @@ def actor_policy(actor, actions: str = "mean", seed: int = 0) -> Policy:
         mean = actor(obs).view(B, A, 3)
         if actions == "mean":
             return mean
-        d = actor.distribution
-        std = d.log_std.clamp(d.min_log_std, d.max_log_std).exp().to(mean.dtype)  # (3,)
+        std = actor.distribution.clamped_std().to(mean.dtype)  # (3,)
         if actions == "expected":
             return clipped_gaussian_mean(mean, std)
         if not gen:

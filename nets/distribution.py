@@ -41,6 +41,10 @@ class AntGaussian(Distribution):
         self.max_log_std = math.log(max_std) if max_std is not None else None
         self._mean = self._std = self._mask = None
 
+    def clamped_std(self) -> torch.Tensor:
+        """The std every ant acts with, log_std clamped to [min_std, max_std]. Shape: (3,)."""
+        return self.log_std.clamp(self.min_log_std, self.max_log_std).exp()
+
     def update(self, mean: torch.Tensor, mask: torch.Tensor | None = None) -> None:
         """Set the distribution for one batch.
 
@@ -51,7 +55,7 @@ class AntGaussian(Distribution):
         mean = mean.float()
         *lead, n = mean.shape
         self._mean = mean.view(*lead, n // self.output_dim, self.output_dim)  # (..., A, 3)
-        self._std = self.log_std.clamp(self.min_log_std, self.max_log_std).exp()  # (3,)
+        self._std = self.clamped_std()
         self._mask = (torch.ones(self._mean.shape[:-1], device=mean.device) if mask is None
                       else mask.to(mean.dtype))  # (..., A)
 
