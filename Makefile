@@ -98,6 +98,13 @@ train-hive-anneal: PRECISION = --no-bf16
 train-hive-anneal: $(STAMP)
 	$(call train_run,hive-anneal,--model hive --max-std 1.0 --max-minutes 100 --ema 0.996 --anneal-std 0.1 --anneal-window 0.5 0.8)
 
+# train-hive-2h for 100 minutes with 2 PPO epochs instead of 4 (half the update's cost per
+# iteration, so more env-steps in the time), and a running weight average (README, "Two epochs").
+train-hive-2ep: ITERS = 8000
+train-hive-2ep: PRECISION = --no-bf16
+train-hive-2ep: $(STAMP)
+	$(call train_run,hive-2ep,--model hive --max-std 1.0 --max-minutes 100 --ema 0.996 --ppo.epochs 2)
+
 # The recurrent model's 2 hours from scratch in fp32, as train-hive-2h but with the std left
 # free (capped, the recurrent model learned far more slowly: train-hive-lstm-maxstd) and a
 # running weight average kept (--ema 0.996: a mean age of about 250 iterations), evaluated beside
