@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-anneal train-hive-lstm-2h train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -114,6 +114,13 @@ train-hive-lstm-2h: ITERS = 5000
 train-hive-lstm-2h: PRECISION = --no-bf16
 train-hive-lstm-2h: $(STAMP)
 	$(call train_run,hive-lstm-2h,--model hive-lstm --max-minutes 120 --ema 0.996)
+
+# train-hive-lstm-2h with 2 PPO epochs instead of 4, as train-hive-2ep did for the non-recurrent
+# model (README, "Two epochs").
+train-hive-lstm-2ep: ITERS = 8000
+train-hive-lstm-2ep: PRECISION = --no-bf16
+train-hive-lstm-2ep: $(STAMP)
+	$(call train_run,hive-lstm-2ep,--model hive-lstm --max-minutes 120 --ema 0.996 --ppo.epochs 2)
 
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
