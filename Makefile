@@ -200,7 +200,8 @@ ACTION_EVALS ?= \
 	hive-2h-avg:results/runs/hive-2h/avg_2950-3450.pt:sample,expected:5,8 \
 	hive-lstm-2h:results/runs/hive-lstm-2h/latest.pt:sample,expected:5,8 \
 	hive-lstm-2h-ema:results/runs/hive-lstm-2h/ema_2664.pt:sample,expected:5,8 \
-	hive-2ep:results/runs/hive-2ep/latest.pt:sample:5,8
+	hive-2ep:results/runs/hive-2ep/latest.pt:sample:5,8 \
+	hive-lstm-2ep:results/runs/hive-lstm-2ep/latest.pt:sample,expected:5,8
 eval-actions: $(STAMP)
 	@for spec in $(ACTION_EVALS); do \
 		set -- $$(echo $$spec | tr : ' '); name=$$1; ckpt=$$2; acts=$$3; sizes=$$4; \
