@@ -116,7 +116,7 @@ train-hive-lstm-2h: $(STAMP)
 	$(call train_run,hive-lstm-2h,--model hive-lstm --max-minutes 120 --ema 0.996)
 
 # train-hive-lstm-2h with 2 PPO epochs instead of 4, as train-hive-2ep did for the non-recurrent
-# model (README, "Two epochs").
+# model (README, "Two epochs for the recurrent model": its free std ran away and the greedy policy collapsed).
 train-hive-lstm-2ep: ITERS = 8000
 train-hive-lstm-2ep: PRECISION = --no-bf16
 train-hive-lstm-2ep: $(STAMP)
