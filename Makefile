@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -105,6 +105,12 @@ train-hive-2ep: PRECISION = --no-bf16
 train-hive-2ep: $(STAMP)
 	$(call train_run,hive-2ep,--model hive --max-std 1.0 --max-minutes 100 --ema 0.996 --ppo.epochs 2)
 
+# train-hive-2ep for the full 120 minutes in bf16 (the default precision, fast on a CPU with
+# AVX-512 BF16 or AMX; on one without, pass PRECISION=--no-bf16) (README, "Two epochs for 2 hours").
+train-hive-2ep-2h: ITERS = 12000
+train-hive-2ep-2h: $(STAMP)
+	$(call train_run,hive-2ep-2h,--model hive --max-std 1.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2)
+
 # The recurrent model's 2 hours from scratch in fp32, as train-hive-2h but with the std left
 # free (capped, the recurrent model learned far more slowly: train-hive-lstm-maxstd) and a
 # running weight average kept (--ema 0.996: a mean age of about 250 iterations), evaluated beside
@@ -201,6 +207,7 @@ ACTION_EVALS ?= \
 	hive-lstm-2h:results/runs/hive-lstm-2h/latest.pt:sample,expected:5,8 \
 	hive-lstm-2h-ema:results/runs/hive-lstm-2h/ema_2664.pt:sample,expected:5,8 \
 	hive-2ep:results/runs/hive-2ep/latest.pt:sample:5,8 \
+	hive-2ep-2h:results/runs/hive-2ep-2h/latest.pt:sample:5,8 \
 	hive-lstm-2ep:results/runs/hive-lstm-2ep/latest.pt:sample,expected:5,8
 eval-actions: $(STAMP)
 	@for spec in $(ACTION_EVALS); do \

@@ -58,19 +58,23 @@ def plot_training_curves(runs: list[str | Path], out: str | Path, labels: list[s
     if has_stage:
         panels.append(("curriculum_stage", "curriculum stage (1 = paper's levels)"))
     fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.4 * len(panels)), sharex=True, dpi=120)
-    # Up to 20 runs get distinct colours (the default cycle repeats after 10).
+    # Up to 20 runs get distinct colours (the default cycle repeats after 10), the next 20 the
+    # same colours dashed.
     colours = plt.get_cmap("tab20" if len(runs) > 10 else "tab10").colors
     for i, (rows, label) in enumerate(zip(data, labels)):
         x = _column(rows, "env_steps")
         for ax, (key, _) in zip(axes, panels):
             ax.plot(x, smooth(_column(rows, key), 1 if key == "curriculum_stage" else window), label=label, lw=1.2,
-                    color=colours[i % len(colours)])
+                    color=colours[i % len(colours)], ls="-" if i < len(colours) else "--")
     for ax, (_, title) in zip(axes, panels):
         ax.set_ylabel(title, fontsize=8)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the panels, covering none
     axes[-1].set_xlabel("env-steps")
-    fig.tight_layout()
+    # The legend gets the figure's right fifth, beside the panels, covering none; laid out as
+    # part of one axes it would stretch the gaps between the panels to its own height.
+    fig.tight_layout(rect=(0, 0, 0.8, 1))
+    handles, names = axes[0].get_legend_handles_labels()
+    fig.legend(handles, names, fontsize=7, loc="upper left", bbox_to_anchor=(0.8, 0.99))
     return _save(fig, out)
 
 
