@@ -106,7 +106,7 @@ train-hive-2ep: $(STAMP)
 	$(call train_run,hive-2ep,--model hive --max-std 1.0 --max-minutes 100 --ema 0.996 --ppo.epochs 2)
 
 # train-hive-2ep for the full 120 minutes in bf16 (the default precision, fast on a CPU with
-# AVX-512 BF16 or AMX; on one without, pass PRECISION=--no-bf16) (README, "Two epochs for 2 hours").
+# AVX-512 BF16 or AMX; on one without, pass PRECISION=--no-bf16) (README, "Two epochs for the full 2 hours").
 train-hive-2ep-2h: ITERS = 12000
 train-hive-2ep-2h: $(STAMP)
 	$(call train_run,hive-2ep-2h,--model hive --max-std 1.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2)
