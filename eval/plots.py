@@ -58,8 +58,8 @@ def plot_training_curves(runs: list[str | Path], out: str | Path, labels: list[s
     if has_stage:
         panels.append(("curriculum_stage", "curriculum stage (1 = paper's levels)"))
     fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.4 * len(panels)), sharex=True, dpi=120)
-    # Up to 20 runs get distinct colours (the default cycle repeats after 10), the next 20 the
-    # same colours dashed.
+    # Up to 20 runs get distinct colours (the default cycle repeats after 10); later runs reuse
+    # them dashed.
     colours = plt.get_cmap("tab20" if len(runs) > 10 else "tab10").colors
     for i, (rows, label) in enumerate(zip(data, labels)):
         x = _column(rows, "env_steps")
