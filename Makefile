@@ -263,11 +263,16 @@ table: $(STAMP)
 # (TEAM_MODELS=hive-lstm redoes one model only).
 TEAM_EPISODES ?= 200
 TEAM_MODELS ?= hive hive-lstm
+# ... and for the best runs of each kind inside the 2 hours, name:checkpoint (README, "Team size").
+TEAM_RUNS ?= hive-2ep:results/runs/hive-2ep/latest.pt \
+	hive-lstm-2ep-cap10-avg:results/runs/hive-lstm-2ep-cap10/avg_4625-5124.pt
 team-size: $(STAMP)
 	mkdir -p results/eval
 	for m in $(TEAM_MODELS); do [ -f results/checkpoints/$$m.pt ] && $(PY) hive.py eval \
 		--ckpt results/checkpoints/$$m.pt --ants 1-16 --episodes $(TEAM_EPISODES) --json \
 		> results/eval/team_size_$$m.json; done; true
+	for spec in $(TEAM_RUNS); do name=$${spec%%:*}; ckpt=$${spec#*:}; [ -f $$ckpt ] && $(PY) hive.py eval \
+		--ckpt $$ckpt --ants 1-16 --episodes $(TEAM_EPISODES) --json > results/eval/team_size_$$name.json; done; true
 
 # The README's figures from the committed results.
 plots: $(STAMP)
