@@ -260,7 +260,7 @@ table: $(STAMP)
 		--out results/ablation)
 
 # Success against team size (1 to 16 ants) for the shipped HIVE models; TEAM_EPISODES per size
-# (TEAM_MODELS=hive-lstm redoes one model only).
+# (TEAM_MODELS=hive-lstm TEAM_RUNS= redoes one model only).
 TEAM_EPISODES ?= 200
 TEAM_MODELS ?= hive hive-lstm
 # ... and for the best runs of each kind inside the 2 hours, name:checkpoint (README, "Team size").
