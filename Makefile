@@ -259,19 +259,16 @@ table: $(STAMP)
 	$(if $(ABLATION_CKPTS),$(PY) hive.py table --kind pooling --runs $(ABLATION_CKPTS) --episodes $(EPISODES) \
 		--out results/ablation)
 
-# Success against team size (1 to 16 ants) for the shipped HIVE models; TEAM_EPISODES per size
-# (TEAM_MODELS=hive-lstm TEAM_RUNS= redoes one model only).
+# Success against team size (1 to 16 ants), TEAM_EPISODES per size, for each name:checkpoint of
+# TEAM_MODELS: the shipped HIVE models and the best runs of each kind inside the 2 hours
+# (README, "Team size"; TEAM_MODELS=hive-lstm:results/checkpoints/hive-lstm.pt redoes one only).
 TEAM_EPISODES ?= 200
-TEAM_MODELS ?= hive hive-lstm
-# ... and for the best runs of each kind inside the 2 hours, name:checkpoint (README, "Team size").
-TEAM_RUNS ?= hive-2ep:results/runs/hive-2ep/latest.pt \
+TEAM_MODELS ?= hive:results/checkpoints/hive.pt hive-lstm:results/checkpoints/hive-lstm.pt \
+	hive-2ep:results/runs/hive-2ep/latest.pt \
 	hive-lstm-2ep-cap10-avg:results/runs/hive-lstm-2ep-cap10/avg_4625-5124.pt
 team-size: $(STAMP)
 	mkdir -p results/eval
-	for m in $(TEAM_MODELS); do [ -f results/checkpoints/$$m.pt ] && $(PY) hive.py eval \
-		--ckpt results/checkpoints/$$m.pt --ants 1-16 --episodes $(TEAM_EPISODES) --json \
-		> results/eval/team_size_$$m.json; done; true
-	for spec in $(TEAM_RUNS); do name=$${spec%%:*}; ckpt=$${spec#*:}; [ -f $$ckpt ] && $(PY) hive.py eval \
+	for spec in $(TEAM_MODELS); do name=$${spec%%:*}; ckpt=$${spec#*:}; [ -f $$ckpt ] && $(PY) hive.py eval \
 		--ckpt $$ckpt --ants 1-16 --episodes $(TEAM_EPISODES) --json > results/eval/team_size_$$name.json; done; true
 
 # The README's figures from the committed results.
