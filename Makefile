@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -136,6 +136,14 @@ train-hive-lstm-2ep-cap10: PRECISION = --no-bf16
 train-hive-lstm-2ep-cap10: $(STAMP)
 	$(call train_run,hive-lstm-2ep-cap10,--model hive-lstm --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2)
 
+# train-hive-2ep with the action std capped at 10 instead of 1, the cap that let the recurrent model
+# meet its targets (train-hive-lstm-2ep-cap10), for the full 120 minutes in fp32 (README, "Two
+# epochs for the non-recurrent model, std capped at 10").
+train-hive-2ep-cap10: ITERS = 12000
+train-hive-2ep-cap10: PRECISION = --no-bf16
+train-hive-2ep-cap10: $(STAMP)
+	$(call train_run,hive-2ep-cap10,--model hive --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2)
+
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
 
@@ -217,7 +225,8 @@ ACTION_EVALS ?= \
 	hive-2ep:results/runs/hive-2ep/latest.pt:sample:5,8 \
 	hive-2ep-2h:results/runs/hive-2ep-2h/latest.pt:sample:5,8 \
 	hive-lstm-2ep:results/runs/hive-lstm-2ep/latest.pt:sample,expected:5,8 \
-	hive-lstm-2ep-cap10:results/runs/hive-lstm-2ep-cap10/latest.pt:sample:5,8
+	hive-lstm-2ep-cap10:results/runs/hive-lstm-2ep-cap10/latest.pt:sample:5,8 \
+	hive-2ep-cap10:results/runs/hive-2ep-cap10/latest.pt:sample:5,8
 eval-actions: $(STAMP)
 	@for spec in $(ACTION_EVALS); do \
 		set -- $$(echo $$spec | tr : ' '); name=$$1; ckpt=$$2; acts=$$3; sizes=$$4; \

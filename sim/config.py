@@ -160,11 +160,12 @@ class SimConfig:
     seed: int = 0
     """Level seed: a world's level is a pure function of (seed, world id, episode index)."""
     level_refresh_every: int = 32
-    """Next-episode levels are generated for all worlds at once every this many steps, off
-    the per-step path. A world that ends two episodes between refreshes plays the second
-    one's level again: on the paper's levels no episode is that short (the MacGuffin starts
-    about 30 units from the goal), but on the curriculum's first stages, with the goal
-    nearer, a few are."""
+    """Next-episode levels are generated every this many steps, off the per-step path, for
+    all worlds at once (on a CPU only for those that started an episode since the last
+    time). A world that ends two episodes between refreshes plays the second one's level
+    again: on the paper's levels no episode is that short (the MacGuffin starts about 30
+    units from the goal), but on the curriculum's first stages, with the goal nearer, a few
+    are."""
 
     def __post_init__(self) -> None:
         _check(self)

@@ -4,7 +4,8 @@
 worlds whose episode ended (a `where` with their next level, never a branch) and the new
 observation, with no host sync. `Sim` holds the state, compiles the step if asked, and
 refreshes the next-episode levels every `cfg.level_refresh_every` steps (a host-side
-counter, not a data-dependent branch).
+counter, not a data-dependent branch; on a CPU only the stale ones, see
+`Sim._refresh_next_levels`).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from torch import Tensor
 
 from sim import levels, observe, physics
 from sim.config import ConfigError, SimConfig
-from sim.state import State, flatten, state_from_level, unflatten
+from sim.state import Level, State, flatten, state_from_level, unflatten
 
 # torch.compile runs with inductor's default options. `../shared/PERF_NOTES.md`'s prototype gained 2x
 # from raised realize thresholds; here they were measured slower on the LiDAR (34 vs 23 ms at
@@ -132,6 +133,7 @@ class Sim:
             raise ConfigError(f"block_worlds = {block_worlds!r} is invalid: it must be an integer >= 1.")
         self.iterations = solver_iterations
         self.compiled = compile
+        self._all_stale = True  # the next refresh draws every world (see _refresh_next_levels)
         n_blocks = -(-num_worlds // block_worlds)
         size = -(-num_worlds // n_blocks)  # equal blocks (the last may be smaller): one compile, at most two
         self._blocks = [slice(lo, min(lo + size, num_worlds)) for lo in range(0, num_worlds, size)]
@@ -148,20 +150,38 @@ class Sim:
     def reset(self) -> Tensor:
         """Start every world at episode 0 of its level sequence. Returns obs (B, A, D)."""
         episode = torch.zeros_like(self.world_id)
-        self.state = state_from_level(self._generate(episode), self.world_id)
+        self.state = state_from_level(self._generate(self.world_id, episode), self.world_id)
         self._refresh_next_levels()
         self.obs = observe.observe(self.cfg, self.state, physics.polygon_geometry(self.state))
         return self.obs
 
-    def _refresh_next_levels(self) -> None:
-        nxt = self._generate(self.state.level.episode + 1)
-        self.state = self.state.replace(next_level=nxt)
-        self._since_refresh = 0
+    def _refresh_next_levels(self, everywhere: bool = True) -> None:
+        """Give every world the level of its episode after the current one.
 
-    def _generate(self, episode: Tensor):
+        everywhere False (the periodic refresh) on a CPU draws only the worlds whose next level
+        is stale, those that started an episode since the last refresh: the same levels, bit
+        for bit, as drawing all (a world's level depends on its ids alone), at a fraction of
+        the cost (129 ms at 4096 worlds for all). It reads the stale count on the host, so on
+        other devices, where that is a sync, every world is drawn as before.
+        """
+        episode = self.state.level.episode + 1
+        self._since_refresh = 0
+        if everywhere or self._all_stale or self.device.type != "cpu":
+            self.state = self.state.replace(next_level=self._generate(self.world_id, episode))
+            self._all_stale = False
+            return
+        old = self.state.next_level
+        stale = (old.episode != episode).nonzero()[:, 0]  # (n,)
+        if stale.numel() == 0:
+            return
+        new = self._generate(self.world_id[stale], episode[stale])
+        nxt = Level(**{k: v.index_copy(-1, stale, getattr(new, k)) for k, v in vars(old).items()})
+        self.state = self.state.replace(next_level=nxt)
+
+    def _generate(self, world_id: Tensor, episode: Tensor) -> Level:
         # With compile, the random bits come from one compiled kernel (the same bits): the
         # level refresh at 4096 worlds took 176 -> 129 ms (one-off, the same process).
-        return levels.generate(self.level_cfg, self.world_id, episode, compiled=self.compiled)
+        return levels.generate(self.level_cfg, world_id, episode, compiled=self.compiled)
 
     def set_curriculum(self, goal_distance_scale: float = 1.0, ant_spawn_radius: float | None = None,
                        blocking_barrier: float | None = None) -> None:
@@ -196,7 +216,7 @@ class Sim:
         self.state = unflatten(State, flat)[0]
         self._since_refresh += 1
         if self._since_refresh >= self.cfg.level_refresh_every:
-            self._refresh_next_levels()
+            self._refresh_next_levels(everywhere=False)
         out = StepOutput(*out)
         self.obs = out.obs
         return out
@@ -212,6 +232,7 @@ class Sim:
         if st.num_worlds != self.num_worlds:
             raise ValueError(f"the state holds {st.num_worlds} worlds but this Sim steps {self.num_worlds}.")
         self.state = st
+        self._all_stale = True  # a hand-made next level is replaced at the next refresh, as before
         self.obs = observe.observe(self.cfg, self.state, physics.polygon_geometry(self.state))
         return self.obs
 

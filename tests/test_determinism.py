@@ -126,3 +126,33 @@ def test_the_eager_step_makes_no_tensor_from_python_numbers_after_its_first(monk
         monkeypatch.setattr(torch, "tensor", real)
         assert (sim.state.level.episode > episodes).all()  # a reset happened while counting
         assert made == [], f"the step made tensors from {made[:3]}"
+
+
+def test_refreshing_only_the_stale_levels_draws_what_refreshing_all_draws(monkeypatch):
+    """The periodic refresh draws only the worlds that started an episode since the last one
+    (Sim._refresh_next_levels); with the episodes' ends staggered, the whole state must stay
+    bit-equal to a Sim that draws every world at every refresh, and the partial draws must
+    really be partial."""
+    from sim import levels
+    from sim.state import flatten
+    sizes = []
+    real = levels.generate
+
+    def recording(cfg, world_id, episode, compiled=False):
+        sizes.append(world_id.shape[0])
+        return real(cfg, world_id, episode, compiled)
+
+    monkeypatch.setattr(levels, "generate", recording)
+    B, T = 16, 40
+    stale, full = Sim(CFG, B), Sim(CFG, B)
+    full._refresh_next_levels = lambda everywhere=True: Sim._refresh_next_levels(full, everywhere=True)
+    start = torch.arange(B) % CFG.max_steps  # episode ends spread over the 12 steps
+    for sim in (stale, full):
+        sim.state = sim.state.replace(step_count=start.to(sim.state.step_count))
+    for a in actions(B, CFG.num_ants, T):
+        out_s, out_f = stale.step(a), full.step(a)
+        assert torch.equal(out_s.obs, out_f.obs) and torch.equal(out_s.reward, out_f.reward)
+        for x, y in zip(flatten(stale.state), flatten(full.state), strict=True):
+            assert torch.equal(x, y)
+    assert stale.state.level.episode.min() >= 2  # every world crossed two episode ends
+    assert any(0 < n < B for n in sizes)  # some refreshes drew only part of the batch
