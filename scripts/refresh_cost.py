@@ -13,6 +13,7 @@ adds to each env step.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -22,7 +23,6 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import torch  # noqa: E402
 
 from sim.config import SimConfig  # noqa: E402
-from sim.state import Level  # noqa: E402
 from sim.world import Sim  # noqa: E402
 
 SHARES = (0.0, 1 / 32, 1 / 8, 1 / 2, 1.0)
@@ -33,7 +33,7 @@ def make_stale(sim: Sim, n: int) -> None:
     idx = torch.arange(n, device=sim.device) * sim.num_worlds // max(n, 1)
     episode = sim.state.level.episode.clone()
     episode[idx] += 1
-    sim.state = sim.state.replace(level=Level(**{**vars(sim.state.level), "episode": episode}))
+    sim.state = sim.state.replace(level=dataclasses.replace(sim.state.level, episode=episode))
 
 
 def best_ms(sim: Sim, n: int, everywhere: bool, reps: int) -> float:

@@ -161,8 +161,9 @@ class Sim:
         everywhere False (the periodic refresh) on a CPU draws only the worlds whose next level
         is stale, those that started an episode since the last refresh: the same levels, bit
         for bit, as drawing all (a world's level depends on its ids alone), at a fraction of
-        the cost (129 ms at 4096 worlds for all). It reads the stale count on the host, so on
-        other devices, where that is a sync, every world is drawn as before.
+        the cost (82-129 ms at 4096 worlds for all; `scripts/refresh_cost.py`). It reads the
+        stale count on the host, so on other devices, where that is a sync, every world is
+        drawn as before.
         """
         episode = self.state.level.episode + 1
         self._since_refresh = 0
@@ -174,6 +175,8 @@ class Sim:
         stale = (old.episode != episode).nonzero()[:, 0]  # (n,)
         if stale.numel() == 0:
             return
+        if stale.numel() == 1:  # drawn twice: a batch of one would compile the random bits again,
+            stale = stale.repeat(2)  # specialised to size 1, past dynamo's recompile limit
         new = self._generate(self.world_id[stale], episode[stale])
         nxt = Level(**{k: v.index_copy(-1, stale, getattr(new, k)) for k, v in vars(old).items()})
         self.state = self.state.replace(next_level=nxt)

@@ -156,3 +156,23 @@ def test_refreshing_only_the_stale_levels_draws_what_refreshing_all_draws(monkey
             assert torch.equal(x, y)
     assert stale.state.level.episode.min() >= 2  # every world crossed two episode ends
     assert any(0 < n < B for n in sizes)  # some refreshes drew only part of the batch
+
+
+def test_refreshing_one_stale_world_draws_its_level_and_leaves_the_rest():
+    """One stale world is drawn as a batch of two (Sim._refresh_next_levels): its next level
+    must still be what drawing every world gives, and the others' must not change."""
+    import dataclasses
+    B = 4
+    sim = Sim(CFG, B)
+    before = dataclasses.replace(sim.state.next_level)
+    episode = sim.state.level.episode.clone()
+    episode[2] += 1  # what a reset does to world 2's episode index
+    sim.state = sim.state.replace(level=dataclasses.replace(sim.state.level, episode=episode))
+    sim._refresh_next_levels(everywhere=False)
+    stale = sim.state.next_level
+    sim._refresh_next_levels(everywhere=True)
+    for name, x in vars(sim.state.next_level).items():
+        assert torch.equal(getattr(stale, name), x), name
+        keep = torch.tensor([0, 1, 3])
+        assert torch.equal(getattr(stale, name)[..., keep], getattr(before, name)[..., keep]), name
+    assert not torch.equal(stale.poly_pos[..., 2], before.poly_pos[..., 2])  # world 2 did draw anew
