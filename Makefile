@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -58,7 +58,8 @@ CURRICULUM ?= 0.3
 # in fp32 on a CPU without AVX-512 BF16 or AMX, where bf16 runs several times slower.
 RESUME_FLAGS ?=
 PRECISION ?= --bf16
-RUN_FLAGS = --ants 5 --worlds $(WORLDS) --iterations $(ITERS) --width 64 $(PRECISION) --seed $(SEED) --curriculum.start $(CURRICULUM)
+WIDTH ?= 64
+RUN_FLAGS = --ants 5 --worlds $(WORLDS) --iterations $(ITERS) --width $(WIDTH) $(PRECISION) --seed $(SEED) --curriculum.start $(CURRICULUM)
 define train_run
 	@if [ ! -f logs/$(1)/latest.pt ] && [ -f results/runs/$(1)/latest.pt ]; then \
 		mkdir -p logs/$(1) && cp results/runs/$(1)/latest.pt results/runs/$(1)/metrics.jsonl logs/$(1)/ && \
@@ -144,6 +145,25 @@ train-hive-2ep-cap10: PRECISION = --no-bf16
 train-hive-2ep-cap10: $(STAMP)
 	$(call train_run,hive-2ep-cap10,--model hive --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2)
 
+# train-hive-2ep with the progress reward measured along the shortest path round the barriers
+# (--sim.progress-distance path, as train-hive-path) instead of the paper's straight line, for the
+# full 120 minutes in fp32: the blocked levels hold the 2-epoch runs' training success near 0.75,
+# and the straight-line reward pays nothing for carrying the MacGuffin round a barrier; evaluation
+# is unchanged (README, "Two epochs with the progress measured round the barriers").
+train-hive-2ep-path: ITERS = 12000
+train-hive-2ep-path: PRECISION = --no-bf16
+train-hive-2ep-path: $(STAMP)
+	$(call train_run,hive-2ep-path,--model hive --max-std 1.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --sim.progress-distance path)
+
+# train-hive-2ep at the paper's width, 128 (ours is 64 elsewhere), for 105 minutes in fp32: every
+# 2-epoch run's training success levels off near 0.75 whatever its std cap, precision or env-steps,
+# so is it the model's size? (README, "Two epochs at the paper's width").
+train-hive-2ep-w128: ITERS = 12000
+train-hive-2ep-w128: PRECISION = --no-bf16
+train-hive-2ep-w128: WIDTH = 128
+train-hive-2ep-w128: $(STAMP)
+	$(call train_run,hive-2ep-w128,--model hive --max-std 1.0 --max-minutes 105 --ema 0.996 --ppo.epochs 2)
+
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
 
@@ -226,7 +246,8 @@ ACTION_EVALS ?= \
 	hive-2ep-2h:results/runs/hive-2ep-2h/latest.pt:sample:5,8 \
 	hive-lstm-2ep:results/runs/hive-lstm-2ep/latest.pt:sample,expected:5,8 \
 	hive-lstm-2ep-cap10:results/runs/hive-lstm-2ep-cap10/latest.pt:sample:5,8 \
-	hive-2ep-cap10:results/runs/hive-2ep-cap10/latest.pt:sample:5,8
+	hive-2ep-cap10:results/runs/hive-2ep-cap10/latest.pt:sample:5,8 \
+	hive-2ep-w128:results/runs/hive-2ep-w128/latest.pt:sample:5,8
 eval-actions: $(STAMP)
 	@for spec in $(ACTION_EVALS); do \
 		set -- $$(echo $$spec | tr : ' '); name=$$1; ckpt=$$2; acts=$$3; sizes=$$4; \

@@ -10,6 +10,9 @@ from pathlib import Path
 from eval.plots import read_metrics
 from ppo.config import PPOConfig
 
+RUNS_WIDTH = 64
+"""The HIVE width of our runs (the Makefile's WIDTH); the table names any other width."""
+
 
 def summarize_run(run: str | Path, last: int = 100) -> dict:
     """Summary of one run folder; training success is over its ``last`` iterations, weighted by
@@ -36,6 +39,7 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "model": model.get("model"),
         "pooling": model.get("pooling"),
         "max_std": model.get("max_std"),
+        "width": model.get("width"),
         "gamma": cfg.get("ppo", {}).get("gamma"),
         "worlds": cfg.get("worlds"),
         "curriculum_start": cfg.get("curriculum", {}).get("start"),
@@ -67,6 +71,8 @@ def runs_markdown(summaries: list[dict]) -> str:
     for s in summaries:
         pooling = "no pooling" if s["pooling"] == "none" else f"{s['pooling']} pooling"
         model = s["model"] if s["pooling"] in (None, "attention") else f"{s['model']}, {pooling}"
+        if s["model"] != "mlp" and s.get("width") not in (None, RUNS_WIDTH):  # the MLP's width is per ant
+            model += f", width {s['width']}"
         if s["max_std"] is not None:
             model += f", std <= {s['max_std']:g}"
         if s.get("gamma") not in (None, PPOConfig.gamma):
