@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -164,6 +164,15 @@ train-hive-2ep-w128: WIDTH = 128
 train-hive-2ep-w128: $(STAMP)
 	$(call train_run,hive-2ep-w128,--model hive --max-std 1.0 --max-minutes 105 --ema 0.996 --ppo.epochs 2)
 
+# train-hive-2ep with Adam's step size fixed at 1e-3 instead of adapted to the KL: the adaptive
+# schedule held it at a median of 3e-3 to 1e-2 in every 2-epoch run, whose training success levels
+# off near 0.75 (the original's is fixed at 1e-4); 100 minutes in fp32 as train-hive-2ep (README,
+# "Two epochs with a fixed learning rate").
+train-hive-2ep-lr1e-3: ITERS = 8000
+train-hive-2ep-lr1e-3: PRECISION = --no-bf16
+train-hive-2ep-lr1e-3: $(STAMP)
+	$(call train_run,hive-2ep-lr1e-3,--model hive --max-std 1.0 --max-minutes 100 --ema 0.996 --ppo.epochs 2 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
 
@@ -247,7 +256,8 @@ ACTION_EVALS ?= \
 	hive-lstm-2ep:results/runs/hive-lstm-2ep/latest.pt:sample,expected:5,8 \
 	hive-lstm-2ep-cap10:results/runs/hive-lstm-2ep-cap10/latest.pt:sample:5,8 \
 	hive-2ep-cap10:results/runs/hive-2ep-cap10/latest.pt:sample:5,8 \
-	hive-2ep-w128:results/runs/hive-2ep-w128/latest.pt:sample:5,8
+	hive-2ep-w128:results/runs/hive-2ep-w128/latest.pt:sample:5,8 \
+	hive-2ep-lr1e-3:results/runs/hive-2ep-lr1e-3/latest.pt:sample:5,8
 eval-actions: $(STAMP)
 	@for spec in $(ACTION_EVALS); do \
 		set -- $$(echo $$spec | tr : ' '); name=$$1; ckpt=$$2; acts=$$3; sizes=$$4; \

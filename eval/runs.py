@@ -41,6 +41,8 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "max_std": model.get("max_std"),
         "width": model.get("width"),
         "gamma": cfg.get("ppo", {}).get("gamma"),
+        "schedule": cfg.get("ppo", {}).get("schedule"),
+        "learning_rate": cfg.get("ppo", {}).get("learning_rate"),
         "worlds": cfg.get("worlds"),
         "curriculum_start": cfg.get("curriculum", {}).get("start"),
         "progress_distance": cfg.get("sim", {}).get("progress_distance"),
@@ -77,6 +79,8 @@ def runs_markdown(summaries: list[dict]) -> str:
             model += f", std <= {s['max_std']:g}"
         if s.get("gamma") not in (None, PPOConfig.gamma):
             model += f", gamma {s['gamma']:g}"
+        if s.get("schedule") == "fixed":  # an adaptive rate's starting value says little, so it is not shown
+            model += f", fixed lr {s['learning_rate']:g}"
         if s.get("curriculum_start") == 1:
             model += ", no curriculum"
         if s.get("progress_distance") == "path":

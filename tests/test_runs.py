@@ -9,13 +9,15 @@ from eval.runs import runs_markdown, summarize_run
 
 
 def make_run(root, name, rows, iterations=10, pooling="attention", max_std=None, gamma=0.99, worlds=512,
-             curriculum_start=0.3, progress_distance="straight", blocking_barrier=0.0, width=64, model="hive"):
+             curriculum_start=0.3, progress_distance="straight", blocking_barrier=0.0, width=64, model="hive",
+             schedule="adaptive", learning_rate=1e-3):
     run = root / name
     run.mkdir()
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (run / "config.json").write_text(json.dumps({"model": {"model": model, "pooling": pooling, "max_std": max_std,
                                                            "width": width},
-                                                 "ppo": {"gamma": gamma, "steps_per_env": 32}, "iterations": iterations,
+                                                 "ppo": {"gamma": gamma, "steps_per_env": 32, "schedule": schedule,
+                                                         "learning_rate": learning_rate}, "iterations": iterations,
                                                  "worlds": worlds, "curriculum": {"start": curriculum_start},
                                                  "sim": {"progress_distance": progress_distance,
                                                          "blocking_barrier": blocking_barrier}}))
@@ -56,6 +58,8 @@ def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
     assert "| detour | hive, blocking barrier 0.5 | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "detour")])
     make_run(tmp_path, "wide", [row(0, 1.0, 3, 0.0, 1.0)], width=128, max_std=1.0)  # only a width off ours is shown
     assert "| wide | hive, width 128, std <= 1 | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "wide")])
+    make_run(tmp_path, "slow", [row(0, 1.0, 3, 0.0, 1.0)], schedule="fixed", learning_rate=1e-4, max_std=1.0)
+    assert "| slow | hive, std <= 1, fixed lr 0.0001 | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "slow")])
     make_run(tmp_path, "joint", [row(0, 1.0, 3, 0.0, 1.0)], width=128, model="mlp")  # the MLP's width is per ant
     assert "| joint | mlp | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "joint")])
     assert "| alone | hive, no pooling | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "alone")])
