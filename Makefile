@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -173,6 +173,17 @@ train-hive-2ep-lr1e-3: PRECISION = --no-bf16
 train-hive-2ep-lr1e-3: $(STAMP)
 	$(call train_run,hive-2ep-lr1e-3,--model hive --max-std 1.0 --max-minutes 100 --ema 0.996 --ppo.epochs 2 --ppo.schedule fixed --ppo.learning-rate 1e-3)
 
+# train-hive-2ep with the discount 0.995 instead of 0.99, between ours and the original's 0.998
+# (train-hive-gamma: never left the curriculum's first stage under the 4-epoch recipe). The
+# blocked levels hold every 2-epoch run near 0.75, and their failures end pushed against a barrier
+# or a wall: a detour first costs straight-line progress that only pays back after it, which a
+# discount of 0.99 (a horizon of about 100 steps) weighs against; 100 minutes in fp32 as
+# train-hive-2ep (README, "Two epochs with the discount 0.995").
+train-hive-2ep-g995: ITERS = 8000
+train-hive-2ep-g995: PRECISION = --no-bf16
+train-hive-2ep-g995: $(STAMP)
+	$(call train_run,hive-2ep-g995,--model hive --max-std 1.0 --max-minutes 100 --ema 0.996 --ppo.epochs 2 --ppo.gamma 0.995)
+
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
 
@@ -257,7 +268,8 @@ ACTION_EVALS ?= \
 	hive-lstm-2ep-cap10:results/runs/hive-lstm-2ep-cap10/latest.pt:sample:5,8 \
 	hive-2ep-cap10:results/runs/hive-2ep-cap10/latest.pt:sample:5,8 \
 	hive-2ep-w128:results/runs/hive-2ep-w128/latest.pt:sample:5,8 \
-	hive-2ep-lr1e-3:results/runs/hive-2ep-lr1e-3/latest.pt:sample:5,8
+	hive-2ep-lr1e-3:results/runs/hive-2ep-lr1e-3/latest.pt:sample:5,8 \
+	hive-2ep-g995:results/runs/hive-2ep-g995/latest.pt:sample:5,8
 eval-actions: $(STAMP)
 	@for spec in $(ACTION_EVALS); do \
 		set -- $$(echo $$spec | tr : ' '); name=$$1; ckpt=$$2; acts=$$3; sizes=$$4; \
