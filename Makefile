@@ -174,7 +174,7 @@ train-hive-2ep-lr1e-3: $(STAMP)
 	$(call train_run,hive-2ep-lr1e-3,--model hive --max-std 1.0 --max-minutes 100 --ema 0.996 --ppo.epochs 2 --ppo.schedule fixed --ppo.learning-rate 1e-3)
 
 # train-hive-2ep with the discount 0.995 instead of 0.99, between ours and the original's 0.998
-# (train-hive-gamma: never left the curriculum's first stage under the 4-epoch recipe). The
+# (train-hive-gamma: never reached the paper's levels under the 4-epoch recipe). The
 # blocked levels hold every 2-epoch run near 0.75, and their failures end pushed against a barrier
 # or a wall: a detour first costs straight-line progress that only pays back after it, which a
 # discount of 0.99 (a horizon of about 100 steps) weighs against; 100 minutes in fp32 as
