@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -183,6 +183,16 @@ train-hive-2ep-g995: ITERS = 8000
 train-hive-2ep-g995: PRECISION = --no-bf16
 train-hive-2ep-g995: $(STAMP)
 	$(call train_run,hive-2ep-g995,--model hive --max-std 1.0 --max-minutes 100 --ema 0.996 --ppo.epochs 2 --ppo.gamma 0.995)
+
+# train-hive-2ep with LiDAR rays of 20 units instead of the paper's 10: the 2-epoch runs fail on
+# blocked levels, pushing the MacGuffin into a barrier, more often the longer the barrier (up to
+# 30 units), and from its middle a 10-unit ray sees neither end. A sensor change, so it is outside
+# the paper's observation (evaluation keeps the trained range, on the paper's levels); the full
+# 120 minutes in fp32 (README, "Two epochs with a 20-unit LiDAR").
+train-hive-2ep-lidar20: ITERS = 12000
+train-hive-2ep-lidar20: PRECISION = --no-bf16
+train-hive-2ep-lidar20: $(STAMP)
+	$(call train_run,hive-2ep-lidar20,--model hive --max-std 1.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --sim.lidar-range 20)
 
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)

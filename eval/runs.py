@@ -9,6 +9,7 @@ from pathlib import Path
 
 from eval.plots import read_metrics
 from ppo.config import PPOConfig
+from sim.config import SimConfig
 
 RUNS_WIDTH = 64
 """The HIVE width of our runs (the Makefile's WIDTH); the table names any other width."""
@@ -47,6 +48,7 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "curriculum_start": cfg.get("curriculum", {}).get("start"),
         "progress_distance": cfg.get("sim", {}).get("progress_distance"),
         "blocking_barrier": cfg.get("sim", {}).get("blocking_barrier"),
+        "lidar_range": cfg.get("sim", {}).get("lidar_range"),
         "steps_per_env": cfg.get("ppo", {}).get("steps_per_env"),
         "iterations": end["iteration"] + 1,
         "planned_iterations": cfg.get("iterations"),
@@ -87,6 +89,8 @@ def runs_markdown(summaries: list[dict]) -> str:
             model += ", path progress"
         if s.get("blocking_barrier"):
             model += f", blocking barrier {s['blocking_barrier']:g}"
+        if s.get("lidar_range") not in (None, SimConfig.lidar_range):
+            model += f", LiDAR range {s['lidar_range']:g}"
         its = f"{s['iterations']:,}" + (f" / {s['planned_iterations']:,}" if s["planned_iterations"] else "")
         full = "never" if s["full_levels_at_env_steps"] is None else f"{s['full_levels_at_env_steps'] / 1e6:.1f}M"
         batch = "-" if s.get("worlds") is None else f"{s['worlds']} x {s['steps_per_env']}"

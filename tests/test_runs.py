@@ -10,7 +10,7 @@ from eval.runs import runs_markdown, summarize_run
 
 def make_run(root, name, rows, iterations=10, pooling="attention", max_std=None, gamma=0.99, worlds=512,
              curriculum_start=0.3, progress_distance="straight", blocking_barrier=0.0, width=64, model="hive",
-             schedule="adaptive", learning_rate=1e-3):
+             schedule="adaptive", learning_rate=1e-3, lidar_range=10.0):
     run = root / name
     run.mkdir()
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
@@ -20,7 +20,7 @@ def make_run(root, name, rows, iterations=10, pooling="attention", max_std=None,
                                                          "learning_rate": learning_rate}, "iterations": iterations,
                                                  "worlds": worlds, "curriculum": {"start": curriculum_start},
                                                  "sim": {"progress_distance": progress_distance,
-                                                         "blocking_barrier": blocking_barrier}}))
+                                                         "blocking_barrier": blocking_barrier, "lidar_range": lidar_range}}))
     (run / "command.txt").write_text("python hive.py train --run x\npython hive.py train --run x --resume\n")
     return run
 
@@ -60,6 +60,9 @@ def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
     assert "| wide | hive, width 128, std <= 1 | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "wide")])
     make_run(tmp_path, "slow", [row(0, 1.0, 3, 0.0, 1.0)], schedule="fixed", learning_rate=1e-4, max_std=1.0)
     assert "| slow | hive, std <= 1, fixed lr 0.0001 | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "slow")])
+    make_run(tmp_path, "far-sighted", [row(0, 1.0, 3, 0.0, 1.0)], lidar_range=20.0, max_std=1.0)  # only a range off 10
+    assert "| far-sighted | hive, std <= 1, LiDAR range 20 | 512 x 32 | 1 / 10 |" in runs_markdown(
+        [summarize_run(tmp_path / "far-sighted")])
     make_run(tmp_path, "joint", [row(0, 1.0, 3, 0.0, 1.0)], width=128, model="mlp")  # the MLP's width is per ant
     assert "| joint | mlp | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "joint")])
     assert "| alone | hive, no pooling | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "alone")])
