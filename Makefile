@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -194,6 +194,16 @@ train-hive-2ep-lidar20: PRECISION = --no-bf16
 train-hive-2ep-lidar20: $(STAMP)
 	$(call train_run,hive-2ep-lidar20,--model hive --max-std 1.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --sim.lidar-range 20)
 
+# train-hive-2ep on levels where, half the time, the first barrier is drawn across the
+# MacGuffin's straight line to the goal (--sim.blocking-barrier 0.5, as train-hive-block under
+# the older recipe; the curriculum holds them back until the paper's levels): no change of
+# recipe, sensor or reward moved the 2-epoch runs' blocked levels, so train on more of them.
+# The full 120 minutes in fp32 (README, "Two epochs on more blocked levels").
+train-hive-2ep-block: ITERS = 12000
+train-hive-2ep-block: PRECISION = --no-bf16
+train-hive-2ep-block: $(STAMP)
+	$(call train_run,hive-2ep-block,--model hive --max-std 1.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --sim.blocking-barrier 0.5)
+
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
 
@@ -279,7 +289,8 @@ ACTION_EVALS ?= \
 	hive-2ep-cap10:results/runs/hive-2ep-cap10/latest.pt:sample:5,8 \
 	hive-2ep-w128:results/runs/hive-2ep-w128/latest.pt:sample:5,8 \
 	hive-2ep-lr1e-3:results/runs/hive-2ep-lr1e-3/latest.pt:sample:5,8 \
-	hive-2ep-g995:results/runs/hive-2ep-g995/latest.pt:sample:5,8
+	hive-2ep-g995:results/runs/hive-2ep-g995/latest.pt:sample:5,8 \
+	hive-2ep-lidar20:results/runs/hive-2ep-lidar20/latest.pt:sample:5,8
 eval-actions: $(STAMP)
 	@for spec in $(ACTION_EVALS); do \
 		set -- $$(echo $$spec | tr : ' '); name=$$1; ckpt=$$2; acts=$$3; sizes=$$4; \
