@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -203,6 +203,16 @@ train-hive-2ep-block: ITERS = 12000
 train-hive-2ep-block: PRECISION = --no-bf16
 train-hive-2ep-block: $(STAMP)
 	$(call train_run,hive-2ep-block,--model hive --max-std 1.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --sim.blocking-barrier 0.5)
+
+# train-hive-2ep with the original's discrete actions (per ant 4 move amounts x 8 egocentric
+# angles and 5 turns, three categoricals: --action-dist discrete, nets.distribution.AntCategorical)
+# instead of the Gaussian, which has no std to cap. The Gaussian runs play 4-9 points better
+# sampled than greedy, and the original trained and played with these buckets. The full
+# 120 minutes in fp32 (README, "Two epochs with the original's discrete actions").
+train-hive-2ep-discrete: ITERS = 12000
+train-hive-2ep-discrete: PRECISION = --no-bf16
+train-hive-2ep-discrete: $(STAMP)
+	$(call train_run,hive-2ep-discrete,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2)
 
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)

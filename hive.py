@@ -141,7 +141,9 @@ class Eval:
     """How the checkpoint's Gaussian N(m, s^2) becomes actions: the protocol's greedy mean m;
     'expected', the mean of the clipped action the world executes, E[clip(a, -1, 1)]
     (deterministic too); or 'sample', drawn as in training (noise seeded by --seed; it depends
-    on the device, and a list of team sizes is then played one size at a time)."""
+    on the device, and a list of team sizes is then played one size at a time). With discrete
+    actions (--action-dist discrete): each bucket's most likely value, the mean executed
+    action, or a draw."""
 
 
 @dataclass
@@ -263,7 +265,7 @@ def run_eval(args: Eval) -> dict:
     if (args.policy == "checkpoint") == (args.ckpt is None):
         raise ConfigError("give --ckpt (a trained model) or --policy scripted|random (a reference), not both or neither.")
     if args.actions != "mean" and args.ckpt is None:
-        raise ConfigError(f"--actions {args.actions} is for a checkpoint's Gaussian; give --ckpt with it "
+        raise ConfigError(f"--actions {args.actions} is for a checkpoint's action distribution; give --ckpt with it "
                           "(the scripted and random policies take --actions mean).")
     info = load_checkpoint(args.ckpt)["infos"]["hive"] if args.ckpt else None
     trained_ants = info["num_ants"] if info else SimConfig().num_ants

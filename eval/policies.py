@@ -8,6 +8,7 @@ from typing import Callable
 import torch
 from tensordict import TensorDict
 
+from nets.distribution import AntCategorical
 from sim.config import SimConfig
 from sim.state import State
 
@@ -64,7 +65,9 @@ ACTIONS = ("mean", "expected", "sample")
 """How a trained actor's Gaussian N(m, s^2) becomes the action (the world clips to [-1, 1]):
 'mean' is the protocol's greedy m; 'expected' the mean of the action the world executes,
 E[clip(a, -1, 1)] per dimension (deterministic; clip(m) as s -> 0, 2 Phi(m / s) - 1 as
-s -> inf); 'sample' draws a ~ N(m, s^2) as in training."""
+s -> inf); 'sample' draws a ~ N(m, s^2) as in training. For an actor with discrete actions
+(`nets.distribution.AntCategorical`): 'mean' takes the most likely bucket of each
+categorical, 'expected' the mean executed action, 'sample' draws as in training."""
 
 
 def clipped_gaussian_mean(m: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
@@ -86,8 +89,16 @@ def actor_policy(actor, actions: str = "mean", seed: int = 0) -> Policy:
         raise ValueError(f"actions = {actions!r} is not one of {', '.join(ACTIONS)}.")
     gen: list[torch.Generator] = []
 
+    discrete = isinstance(actor.distribution, AntCategorical)
+
     def act(obs: TensorDict, st: State) -> torch.Tensor:
         B, A = obs["mask"].shape
+        if actions != "mean" and discrete:
+            actor(obs, stochastic_output=True)  # sets the distribution; its own draw is not used
+            if not gen:
+                gen.append(torch.Generator(device=obs["mask"].device).manual_seed(seed))
+            dist = actor.distribution
+            return (dist.mean if actions == "expected" else dist.sample(generator=gen[0])).view(B, A, 3)
         mean = actor(obs).view(B, A, 3)
         if actions == "mean":
             return mean

@@ -40,6 +40,7 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "model": model.get("model"),
         "pooling": model.get("pooling"),
         "max_std": model.get("max_std"),
+        "action_dist": model.get("action_dist"),
         "width": model.get("width"),
         "gamma": cfg.get("ppo", {}).get("gamma"),
         "schedule": cfg.get("ppo", {}).get("schedule"),
@@ -79,6 +80,8 @@ def runs_markdown(summaries: list[dict]) -> str:
             model += f", width {s['width']}"
         if s["max_std"] is not None:
             model += f", std <= {s['max_std']:g}"
+        if s.get("action_dist") == "discrete":
+            model += ", discrete actions"
         if s.get("gamma") not in (None, PPOConfig.gamma):
             model += f", gamma {s['gamma']:g}"
         if s.get("schedule") == "fixed":  # an adaptive rate's starting value says little, so it is not shown

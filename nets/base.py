@@ -69,14 +69,16 @@ class AntModel(nn.Module):
         return self.obs_normalizer(ants) if self.obs_normalization else ants
 
     def _finish(self, out: torch.Tensor, mask: torch.Tensor, stochastic_output: bool) -> torch.Tensor:
-        """Actor: out is the flat action mean (..., A * act_dim); critic: the value (..., 1)."""
+        """Actor: out is the distribution's flat input (..., A * input_dim: the Gaussian's mean,
+        the categoricals' logits), the output an action (..., A * act_dim), sampled or the
+        distribution's deterministic one; critic: the value (..., 1)."""
         out = out.float()
         if self.distribution is None:
             return out
         if stochastic_output:
             self.distribution.update(out, mask)
             return self.distribution.sample()
-        return out
+        return self.distribution.deterministic_output(out)
 
     # --- rsl-rl's model interface -------------------------------------------------------
     @property

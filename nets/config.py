@@ -27,6 +27,10 @@ class ModelConfig:
     """Joint MLP baseline: hidden width per ant (its width is A times this)."""
     mlp_layers: int = 3
     """Joint MLP baseline: hidden layers."""
+    action_dist: Literal["gaussian", "discrete"] = "gaussian"
+    """gaussian: continuous (forward, strafe, turn), one std per dimension shared by the ants;
+    discrete: the original's buckets, 4 move amounts x 8 move angles and 5 turns per ant
+    (`nets.distribution.AntCategorical`; no std, so no init_std or max_std)."""
     init_std: float = 1.0
     """Initial action std, one per action dimension shared by all ants."""
     max_std: float | None = None
@@ -50,6 +54,9 @@ class ModelConfig:
              "mlp_width_per_ant and mlp_layers must be >= 1")
         need(self.init_std > 1e-3, "init_std", "it must be > 1e-3")
         need(self.max_std is None or self.max_std >= self.init_std, "max_std", "it must be None or >= init_std")
+        need(self.action_dist in ("gaussian", "discrete"), "action_dist", "choose gaussian or discrete")
+        need(self.action_dist == "gaussian" or self.max_std is None, "max_std",
+             "it caps the Gaussian's std, and discrete actions have none, so leave it None with action_dist='discrete'")
 
     def actor_critic(self) -> tuple[dict, dict]:
         """Fresh rsl-rl ``actor`` and ``critic`` dicts (rsl-rl mutates what it is given)."""
@@ -60,7 +67,10 @@ class ModelConfig:
         else:
             net = {"class_name": "nets.hive:HiveModel", "width": self.width, "heads": self.heads,
                    "pooling": self.pooling, "recurrent": self.model == "hive-lstm", **common}
-        dist = {"class_name": "nets.distribution:AntGaussian", "init_std": self.init_std, "max_std": self.max_std}
+        if self.action_dist == "discrete":
+            dist = {"class_name": "nets.distribution:AntCategorical"}
+        else:
+            dist = {"class_name": "nets.distribution:AntGaussian", "init_std": self.init_std, "max_std": self.max_std}
         return {**net, "distribution_cfg": dist}, dict(net)
 
     def to_dict(self) -> dict:

@@ -1,4 +1,5 @@
-"""A Gaussian over every ant's action with one std per action dimension, shared by all ants.
+"""The action distributions: a Gaussian over every ant's action with one std per action
+dimension, shared by all ants (the default), and the original's discrete buckets (`AntCategorical`).
 
 rsl-rl's own GaussianDistribution keeps one std per entry of the flat (B, A * 3) action, which
 ties a model to A. Here the std has shape (3,), so a model trained with 5 ants loads with 8,
@@ -107,3 +108,147 @@ class AntGaussian(Distribution):
         kl = torch.log(s1 / s0) + (s0 * s0 + (mu0 - mu1) ** 2) / (2 * s1 * s1) - 0.5  # (..., A*3)
         kl = kl.view(*mask.shape, -1).sum(-1)  # (..., A)
         return (kl * mask).sum(-1)
+
+
+class AntCategorical(Distribution):
+    """The original's discrete action per ant, three independent categoricals shared by all ants:
+    move amount (4 levels: 0, 1/3, 2/3 and all of `ant_force`), move angle (8 egocentric
+    directions, 45 degrees apart, 0 = forward, counter-clockwise) and turn (5 levels of
+    `ant_torque`: -1, -1/2, 0, 1/2, 1). Its grab bucket is disabled in its final code, so it is
+    left out (`../shared/REFERENCE.md`, "Action per ant").
+
+    Samples are the executed actions, (forward, strafe, turn) in [-1, 1] as the world takes them,
+    so nothing else changes: `log_prob` reads the buckets back from them. A move of amount 0 is
+    the same action at every angle, so its probability is the amount's alone (the probability of
+    what the world executes); the entropy and the KL are those of the three categoricals, as a
+    multi-categorical's. The team's log-probability, entropy and KL sum over the active ants.
+
+    Args:
+        output_dim: Action dimensions per ant; must be 3 (forward, strafe, turn).
+    """
+
+    BUCKETS = (4, 8, 5)
+    """Move amount, move angle, turn: the logits per ant, in this order."""
+
+    def __init__(self, output_dim: int) -> None:
+        super().__init__(output_dim)
+        if output_dim != 3:
+            raise ValueError(f"AntCategorical acts on (forward, strafe, turn), 3 dimensions per ant; got {output_dim}.")
+        self._logp = self._mask = None
+
+    @property
+    def input_dim(self) -> int:
+        return sum(self.BUCKETS)
+
+    def _groups(self, x: torch.Tensor) -> list[torch.Tensor]:
+        return list(x.split(self.BUCKETS, dim=-1))
+
+    def update(self, logits: torch.Tensor, mask: torch.Tensor | None = None) -> None:
+        """Set the distribution for one batch.
+
+        Args:
+            logits: Shape: (..., A * 17): per ant, 4 amount, 8 angle and 5 turn logits.
+            mask: Active ants. Shape: (..., A) bool or float; None means all active.
+        """
+        logits = logits.float()
+        *lead, n = logits.shape
+        per_ant = logits.view(*lead, n // self.input_dim, self.input_dim)  # (..., A, 17)
+        self._logp = torch.cat([g.log_softmax(-1) for g in self._groups(per_ant)], dim=-1)
+        self._mask = (torch.ones(per_ant.shape[:-1], device=logits.device) if mask is None
+                      else mask.to(logits.dtype))  # (..., A)
+
+    @staticmethod
+    def decode(amount: torch.Tensor, angle: torch.Tensor, turn: torch.Tensor) -> torch.Tensor:
+        """Bucket indices (..., A) each to executed actions (..., A * 3)."""
+        k = amount.float() / 3
+        phi = angle.float() * (math.pi / 4)
+        return torch.stack([k * torch.cos(phi), k * torch.sin(phi), turn.float() / 2 - 1], dim=-1).flatten(-2)
+
+    @staticmethod
+    def encode(actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Executed actions (..., A * 3) back to bucket indices (..., A) each (int64)."""
+        x = actions.float().view(*actions.shape[:-1], -1, 3)
+        f, s, t = x.unbind(-1)
+        amount = torch.round(3 * torch.sqrt(f * f + s * s)).clamp(0, 3).long()
+        angle = torch.round(torch.atan2(s, f) * (4 / math.pi)).long().remainder(8)
+        turn = torch.round(2 * t + 2).clamp(0, 4).long()
+        return amount, angle, turn
+
+    def _mode_from(self, logp: torch.Tensor) -> torch.Tensor:
+        return self.decode(*(g.argmax(-1) for g in self._groups(logp)))
+
+    def sample(self, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Executed actions drawn by the Gumbel-max trick (noise from ``generator`` if given).
+        Shape: (..., A * 3)."""
+        u = torch.rand(self._logp.shape, generator=generator, device=self._logp.device)
+        gumbel = -torch.log(-torch.log(u.clamp(1e-20, 1.0 - 1e-7)))
+        return self._mode_from(self._logp + gumbel)
+
+    def deterministic_output(self, mlp_output: torch.Tensor) -> torch.Tensor:
+        """The most likely bucket of each categorical, as executed actions (..., A * 3)."""
+        *lead, n = mlp_output.shape
+        return self._mode_from(mlp_output.float().view(*lead, n // self.input_dim, self.input_dim))
+
+    def as_deterministic_output_module(self) -> nn.Module:
+        return _CategoricalMode(self)
+
+    def _moments(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and std of the executed action per dimension, (..., A, 3) each."""
+        pa, pg, pt = (g.exp() for g in self._groups(self._logp))
+        k = torch.arange(4, device=pa.device) / 3
+        phi = torch.arange(8, device=pa.device) * (math.pi / 4)
+        tv = torch.arange(5, device=pa.device) / 2 - 1
+        ek, ek2 = (pa * k).sum(-1), (pa * k * k).sum(-1)
+        ec, es = (pg * torch.cos(phi)).sum(-1), (pg * torch.sin(phi)).sum(-1)
+        ec2, es2 = (pg * torch.cos(phi) ** 2).sum(-1), (pg * torch.sin(phi) ** 2).sum(-1)
+        et, et2 = (pt * tv).sum(-1), (pt * tv * tv).sum(-1)
+        mean = torch.stack([ek * ec, ek * es, et], dim=-1)
+        second = torch.stack([ek2 * ec2, ek2 * es2, et2], dim=-1)
+        return mean, (second - mean * mean).clamp_min(0.0).sqrt()
+
+    @property
+    def mean(self) -> torch.Tensor:
+        """Expected executed action. Shape: (..., A * 3)."""
+        return self._moments()[0].flatten(-2)
+
+    @property
+    def std(self) -> torch.Tensor:
+        """Std of the executed action (what rsl-rl logs as the policy's std). Shape: (..., A * 3)."""
+        return self._moments()[1].flatten(-2)
+
+    @property
+    def entropy(self) -> torch.Tensor:
+        """Sum of the three categoricals' entropies over the active ants. Shape: (...)."""
+        per_ant = -(self._logp.exp() * self._logp).sum(-1)  # (..., A): the three groups' entropies added
+        return (per_ant * self._mask).sum(-1)
+
+    @property
+    def params(self) -> tuple[torch.Tensor, ...]:
+        """(log-probabilities (..., A * 17), mask (..., A) float): enough to rebuild it for the KL."""
+        return self._logp.flatten(-2), self._mask
+
+    def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+        """Log-probability of executed actions, summed over the active ants. Shape: (...)."""
+        amount, angle, turn = self.encode(outputs)
+        la, lg, lt = self._groups(self._logp)
+        pick = lambda lp, i: lp.gather(-1, i.unsqueeze(-1)).squeeze(-1)  # noqa: E731
+        per_ant = pick(la, amount) + torch.where(amount > 0, pick(lg, angle), 0.0) + pick(lt, turn)  # (..., A)
+        return (per_ant * self._mask).sum(-1)
+
+    def kl_divergence(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """KL(old || new) of the three categoricals, summed over the active ants (old mask). Shape: (...)."""
+        lp0, mask = old_params
+        lp1, _ = new_params
+        kl = (lp0.exp() * (lp0 - lp1)).view(*mask.shape, -1).sum(-1)  # (..., A): the groups' KLs added
+        return (kl * mask).sum(-1)
+
+
+class _CategoricalMode(nn.Module):
+    """Export-friendly: raw logits (..., A * 17) to the most likely executed actions (..., A * 3)."""
+
+    def __init__(self, dist: AntCategorical) -> None:
+        super().__init__()
+        self.dist = dist
+
+    def forward(self, logits: torch.Tensor) -> torch.Tensor:
+        return self.dist.deterministic_output(logits)

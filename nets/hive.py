@@ -60,7 +60,7 @@ class HiveModel(AntModel):
             # head(o_i, c) = MLP([o_i, c]); its first layer is split so the command's part runs once per world
             self.head_obs = nn.Linear(D, W)
             self.head_cmd = nn.Linear(W, W, bias=False)
-            self.head_rest = nn.Sequential(nn.LayerNorm(W), nn.ReLU(), nn.Linear(W, self.act_dim))
+            self.head_rest = nn.Sequential(nn.LayerNorm(W), nn.ReLU(), nn.Linear(W, self.distribution.input_dim))
             self.distribution.init_mlp_weights(self.head_rest)
             with torch.no_grad():  # start near zero-mean actions
                 self.head_rest[-1].weight.mul_(0.01)

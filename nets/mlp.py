@@ -28,7 +28,7 @@ class JointMLP(AntModel):
         super().__init__(obs, obs_groups, obs_set, output_dim, obs_normalization, bf16, distribution_cfg)
         self.num_ants = obs["ants"].shape[1]
         W = self.num_ants * width_per_ant
-        out = self.num_ants * self.act_dim if self.distribution is not None else 1
+        out = self.num_ants * self.distribution.input_dim if self.distribution is not None else 1
         self.net = mlp([self.num_ants * self.obs_dim] + [W] * layers + [out], last_plain=True)
         if self.distribution is not None:
             with torch.no_grad():

@@ -191,7 +191,7 @@ def test_eval_actions_mean_expected_and_sample(ckpts, capsys, tmp_path):
     assert e1 == e2 and e1["actions"] == "expected"
     assert hive.main(["eval", "--policy", "random", *FAST, "--actions", "sample"]) == 2
     err = capsys.readouterr().err
-    assert "--actions sample is for a checkpoint's Gaussian" in err and err.count("\n") == 1
+    assert "--actions sample is for a checkpoint's action distribution" in err and err.count("\n") == 1
 
 
 def test_actor_policy_actions_are_the_mean_its_clipped_expectation_or_seeded_draws(ckpts):

@@ -30,6 +30,8 @@ def models(model="hive", pooling="attention", A=5, seed=0, **kw):
 
 
 HIVE_VARIANTS = [("hive", p) for p in ("attention", "mean", "max", "none")] + [("hive-lstm", "attention")]
+DISCRETE = [("hive", "attention", "discrete"), ("hive-lstm", "attention", "discrete")]
+"""The original's discrete actions, on the symmetry tests too."""
 
 
 def test_attention_pool_equals_torch_multihead_attention():
@@ -75,9 +77,9 @@ def rollout(model, seq):
     return [model(o) for o in seq]
 
 
-@pytest.mark.parametrize("model,pooling", HIVE_VARIANTS)
-def test_permuting_ants_permutes_actions_and_keeps_the_value(model, pooling):
-    actor, critic = models(model, pooling)
+@pytest.mark.parametrize("model,pooling,action_dist", [(*v, "gaussian") for v in HIVE_VARIANTS] + DISCRETE)
+def test_permuting_ants_permutes_actions_and_keeps_the_value(model, pooling, action_dist):
+    actor, critic = models(model, pooling, action_dist=action_dist)
     obs = [make_obs(4, 5, seed=s, inactive=[(1, 2)]) for s in range(3)]
     perm = torch.tensor([3, 0, 4, 1, 2])
     pobs = [TensorDict({"ants": o["ants"][:, perm], "mask": o["mask"][:, perm]}, batch_size=[4]) for o in obs]
@@ -88,9 +90,9 @@ def test_permuting_ants_permutes_actions_and_keeps_the_value(model, pooling):
         torch.testing.assert_close(pv, v, atol=1e-5, rtol=1e-4)
 
 
-@pytest.mark.parametrize("model,pooling", HIVE_VARIANTS)
-def test_inactive_ants_change_nothing(model, pooling):
-    actor, critic = models(model, pooling)
+@pytest.mark.parametrize("model,pooling,action_dist", [(*v, "gaussian") for v in HIVE_VARIANTS] + DISCRETE)
+def test_inactive_ants_change_nothing(model, pooling, action_dist):
+    actor, critic = models(model, pooling, action_dist=action_dist)
     obs = make_obs(3, 5, inactive=[(0, 1), (2, 4), (2, 0)])
     other = obs.clone()
     other["ants"][~obs["mask"]] = torch.randn(3, D) * 5
@@ -149,10 +151,10 @@ def test_max_std_caps_the_std_and_stops_the_entropy_pushing_it():
         ModelConfig(max_std=0.5)
 
 
-@pytest.mark.parametrize("model", ["hive", "hive-lstm"])
-def test_a_five_ant_model_loads_and_acts_with_eight(model):
-    a5, c5 = models(model, A=5)
-    a8, c8 = models(model, A=8, seed=1)
+@pytest.mark.parametrize("model,action_dist", [("hive", "gaussian"), ("hive-lstm", "gaussian"), ("hive", "discrete")])
+def test_a_five_ant_model_loads_and_acts_with_eight(model, action_dist):
+    a5, c5 = models(model, A=5, action_dist=action_dist)
+    a8, c8 = models(model, A=8, seed=1, action_dist=action_dist)
     count = lambda m: sum(p.numel() for p in m.parameters())
     assert count(a5) == count(a8) and count(c5) == count(c8)
     a8.load_state_dict(a5.state_dict())

@@ -11,11 +11,11 @@ from sim.config import ConfigError, SimConfig
 from sim.env import HiveEnv
 
 
-def make_runner(model="hive", B=6, T=12, compile_networks=False, **sim):
+def make_runner(model="hive", B=6, T=12, compile_networks=False, action_dist="gaussian", **sim):
     cfg = SimConfig(num_cubes=1, max_barriers=0, **sim)
     torch.manual_seed(0)
     env = HiveEnv(cfg, B)
-    info = {"run": "test", "model": ModelConfig(model=model).to_dict(),
+    info = {"run": "test", "model": ModelConfig(model=model, action_dist=action_dist).to_dict(),
             "ppo": PPOConfig(steps_per_env=T, epochs=1, minibatches=2).to_dict(), "sim": {}, "num_ants": cfg.num_ants,
             "ants": str(cfg.num_ants), "worlds": B, "seed": 0}
     return env, HiveRunner(env, info, None, "cpu", compile_networks=compile_networks)
@@ -31,10 +31,11 @@ def collect(env, alg, T):
         alg.compute_returns(obs)
 
 
-@pytest.mark.parametrize("model", ["hive-lstm", "hive"])
-def test_update_recomputes_the_rollouts_log_probs_and_values(model):
+@pytest.mark.parametrize("model,action_dist", [("hive-lstm", "gaussian"), ("hive", "gaussian"),
+                                               ("hive-lstm", "discrete"), ("hive", "discrete")])
+def test_update_recomputes_the_rollouts_log_probs_and_values(model, action_dist):
     T = 12
-    env, runner = make_runner(model, T=T, max_steps=5)
+    env, runner = make_runner(model, T=T, max_steps=5, action_dist=action_dist)
     alg = runner.alg
     env.episode_length_buf = torch.tensor([0, 1, 2, 3, 4, 0])  # episodes end at different steps
     collect(env, alg, T)

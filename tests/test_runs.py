@@ -10,12 +10,12 @@ from eval.runs import runs_markdown, summarize_run
 
 def make_run(root, name, rows, iterations=10, pooling="attention", max_std=None, gamma=0.99, worlds=512,
              curriculum_start=0.3, progress_distance="straight", blocking_barrier=0.0, width=64, model="hive",
-             schedule="adaptive", learning_rate=1e-3, lidar_range=10.0):
+             schedule="adaptive", learning_rate=1e-3, lidar_range=10.0, action_dist="gaussian"):
     run = root / name
     run.mkdir()
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (run / "config.json").write_text(json.dumps({"model": {"model": model, "pooling": pooling, "max_std": max_std,
-                                                           "width": width},
+                                                           "width": width, "action_dist": action_dist},
                                                  "ppo": {"gamma": gamma, "steps_per_env": 32, "schedule": schedule,
                                                          "learning_rate": learning_rate}, "iterations": iterations,
                                                  "worlds": worlds, "curriculum": {"start": curriculum_start},
@@ -63,6 +63,8 @@ def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
     make_run(tmp_path, "far-sighted", [row(0, 1.0, 3, 0.0, 1.0)], lidar_range=20.0, max_std=1.0)  # only a range off 10
     assert "| far-sighted | hive, std <= 1, LiDAR range 20 | 512 x 32 | 1 / 10 |" in runs_markdown(
         [summarize_run(tmp_path / "far-sighted")])
+    make_run(tmp_path, "buckets", [row(0, 1.0, 3, 0.0, 1.0)], action_dist="discrete")  # the Gaussian is not named
+    assert "| buckets | hive, discrete actions | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "buckets")])
     make_run(tmp_path, "joint", [row(0, 1.0, 3, 0.0, 1.0)], width=128, model="mlp")  # the MLP's width is per ant
     assert "| joint | mlp | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "joint")])
     assert "| alone | hive, no pooling | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "alone")])
