@@ -123,6 +123,14 @@ class AntCategorical(Distribution):
     what the world executes); the entropy and the KL are those of the three categoricals, as a
     multi-categorical's. The team's log-probability, entropy and KL sum over the active ants.
 
+    Speed: the log-probabilities are kept buckets-first, (17, ..., A), so a softmax or a sum over
+    a bucket group reduces over the leading axis, vectorised across the samples, and a draw
+    inverts each group's cumulative distribution with one uniform per ant (not one per bucket, as
+    Gumbel-max would). With reductions over the short last axis (4, 8 or 5 long) and Gumbel-max
+    draws the distribution alone took 14.6 ms per PPO minibatch pass of 4,096 worlds x 5 ants
+    (update, draw, log-probability, entropy, backward and KL, one thread), as this does 9.9 and the
+    Gaussian 2.2 (one-off timings in one process).
+
     Args:
         output_dim: Action dimensions per ant; must be 3 (forward, strafe, turn).
     """
@@ -134,14 +142,20 @@ class AntCategorical(Distribution):
         super().__init__(output_dim)
         if output_dim != 3:
             raise ValueError(f"AntCategorical acts on (forward, strafe, turn), 3 dimensions per ant; got {output_dim}.")
-        self._logp = self._mask = None
+        self._lpt = self._p = None  # log-probabilities and probabilities, (17, ..., A)
+        self._mask = None  # active ants, (..., A)
 
     @property
     def input_dim(self) -> int:
         return sum(self.BUCKETS)
 
-    def _groups(self, x: torch.Tensor) -> list[torch.Tensor]:
-        return list(x.split(self.BUCKETS, dim=-1))
+    def _buckets_first(self, flat: torch.Tensor) -> torch.Tensor:
+        """(..., A * 17) -> (17, ..., A), contiguous."""
+        *lead, n = flat.shape
+        return flat.float().view(*lead, n // self.input_dim, self.input_dim).movedim(-1, 0).contiguous()
+
+    def _groups(self, xt: torch.Tensor) -> list[torch.Tensor]:
+        return list(xt.split(self.BUCKETS, dim=0))
 
     def update(self, logits: torch.Tensor, mask: torch.Tensor | None = None) -> None:
         """Set the distribution for one batch.
@@ -150,12 +164,11 @@ class AntCategorical(Distribution):
             logits: Shape: (..., A * 17): per ant, 4 amount, 8 angle and 5 turn logits.
             mask: Active ants. Shape: (..., A) bool or float; None means all active.
         """
-        logits = logits.float()
-        *lead, n = logits.shape
-        per_ant = logits.view(*lead, n // self.input_dim, self.input_dim)  # (..., A, 17)
-        self._logp = torch.cat([g.log_softmax(-1) for g in self._groups(per_ant)], dim=-1)
-        self._mask = (torch.ones(per_ant.shape[:-1], device=logits.device) if mask is None
-                      else mask.to(logits.dtype))  # (..., A)
+        xt = self._buckets_first(logits)
+        self._lpt = torch.cat([g - g.logsumexp(0, keepdim=True) for g in self._groups(xt)], dim=0)
+        self._p = self._lpt.exp()  # (17, ..., A), shared by sampling, the entropy and the moments
+        self._mask = (torch.ones(xt.shape[1:], device=logits.device) if mask is None
+                      else mask.to(torch.float32))  # (..., A)
 
     @staticmethod
     def decode(amount: torch.Tensor, angle: torch.Tensor, turn: torch.Tensor) -> torch.Tensor:
@@ -174,34 +187,43 @@ class AntCategorical(Distribution):
         turn = torch.round(2 * t + 2).clamp(0, 4).long()
         return amount, angle, turn
 
-    def _mode_from(self, logp: torch.Tensor) -> torch.Tensor:
-        return self.decode(*(g.argmax(-1) for g in self._groups(logp)))
+    def _mode_from(self, xt: torch.Tensor) -> torch.Tensor:
+        return self.decode(*(_argmax0(g) for g in self._groups(xt)))
 
     def sample(self, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Executed actions drawn by the Gumbel-max trick (noise from ``generator`` if given).
-        Shape: (..., A * 3)."""
-        u = torch.rand(self._logp.shape, generator=generator, device=self._logp.device)
-        gumbel = -torch.log(-torch.log(u.clamp(1e-20, 1.0 - 1e-7)))
-        return self._mode_from(self._logp + gumbel)
+        """Executed actions drawn by inverting each categorical's cumulative distribution with one
+        uniform per ant and group (noise from ``generator`` if given). Shape: (..., A * 3)."""
+        p = self._p
+        u = torch.rand((len(self.BUCKETS), *p.shape[1:]), generator=generator, device=p.device)
+        picks = []
+        for g, ug in zip(self._groups(p), u):  # bucket i where cdf(i - 1) <= u < cdf(i)
+            cdf, n = g[0], torch.zeros_like(ug)
+            for i in range(1, g.shape[0]):
+                n = n + (cdf <= ug).float()
+                if i < g.shape[0] - 1:
+                    cdf = cdf + g[i]
+            picks.append(n)
+        return self.decode(*picks)
 
     def deterministic_output(self, mlp_output: torch.Tensor) -> torch.Tensor:
         """The most likely bucket of each categorical, as executed actions (..., A * 3)."""
-        *lead, n = mlp_output.shape
-        return self._mode_from(mlp_output.float().view(*lead, n // self.input_dim, self.input_dim))
+        return self._mode_from(self._buckets_first(mlp_output))
 
     def as_deterministic_output_module(self) -> nn.Module:
         return _CategoricalMode(self)
 
     def _moments(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and std of the executed action per dimension, (..., A, 3) each."""
-        pa, pg, pt = (g.exp() for g in self._groups(self._logp))
-        k = torch.arange(4, device=pa.device) / 3
-        phi = torch.arange(8, device=pa.device) * (math.pi / 4)
-        tv = torch.arange(5, device=pa.device) / 2 - 1
-        ek, ek2 = (pa * k).sum(-1), (pa * k * k).sum(-1)
-        ec, es = (pg * torch.cos(phi)).sum(-1), (pg * torch.sin(phi)).sum(-1)
-        ec2, es2 = (pg * torch.cos(phi) ** 2).sum(-1), (pg * torch.sin(phi) ** 2).sum(-1)
-        et, et2 = (pt * tv).sum(-1), (pt * tv * tv).sum(-1)
+        pa, pg, pt = self._groups(self._p)
+        dev, ones = pa.device, [1] * (pa.dim() - 1)
+
+        def expect(p: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
+            return (p * values.view(-1, *ones)).sum(0)
+        k, tv = torch.arange(4, device=dev) / 3, torch.arange(5, device=dev) / 2 - 1
+        phi = torch.arange(8, device=dev) * (math.pi / 4)
+        ek, ek2 = expect(pa, k), expect(pa, k * k)
+        ec, es, ec2, es2 = (expect(pg, v) for v in (phi.cos(), phi.sin(), phi.cos() ** 2, phi.sin() ** 2))
+        et, et2 = expect(pt, tv), expect(pt, tv * tv)
         mean = torch.stack([ek * ec, ek * es, et], dim=-1)
         second = torch.stack([ek2 * ec2, ek2 * es2, et2], dim=-1)
         return mean, (second - mean * mean).clamp_min(0.0).sqrt()
@@ -219,19 +241,20 @@ class AntCategorical(Distribution):
     @property
     def entropy(self) -> torch.Tensor:
         """Sum of the three categoricals' entropies over the active ants. Shape: (...)."""
-        per_ant = -(self._logp.exp() * self._logp).sum(-1)  # (..., A): the three groups' entropies added
+        per_ant = -(self._p * self._lpt).sum(0)  # (..., A): the three groups' entropies added
         return (per_ant * self._mask).sum(-1)
 
     @property
     def params(self) -> tuple[torch.Tensor, ...]:
-        """(log-probabilities (..., A * 17), mask (..., A) float): enough to rebuild it for the KL."""
-        return self._logp.flatten(-2), self._mask
+        """(log-probabilities (..., A * 17), mask (..., A) float): enough to rebuild it for the KL;
+        batch-first, as rsl-rl's storage keeps them."""
+        return self._lpt.movedim(0, -1).flatten(-2), self._mask
 
     def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
         """Log-probability of executed actions, summed over the active ants. Shape: (...)."""
         amount, angle, turn = self.encode(outputs)
-        la, lg, lt = self._groups(self._logp)
-        pick = lambda lp, i: lp.gather(-1, i.unsqueeze(-1)).squeeze(-1)  # noqa: E731
+        la, lg, lt = self._groups(self._lpt)
+        pick = lambda lp, i: lp.gather(0, i.unsqueeze(0)).squeeze(0)  # noqa: E731
         per_ant = pick(la, amount) + torch.where(amount > 0, pick(lg, angle), 0.0) + pick(lt, turn)  # (..., A)
         return (per_ant * self._mask).sum(-1)
 
@@ -241,6 +264,17 @@ class AntCategorical(Distribution):
         lp1, _ = new_params
         kl = (lp0.exp() * (lp0 - lp1)).view(*mask.shape, -1).sum(-1)  # (..., A): the groups' KLs added
         return (kl * mask).sum(-1)
+
+
+def _argmax0(g: torch.Tensor) -> torch.Tensor:
+    """argmax over the leading (bucket) axis, the first on ties, as floats (..., A): a running
+    maximum over the few buckets is pointwise work across the samples (`torch.argmax` over the
+    leading axis took 2.6 ms at 4,096 worlds x 5 ants, one-off)."""
+    best, idx = g[0], torch.zeros_like(g[0])
+    for i in range(1, g.shape[0]):
+        better = g[i] > best
+        best, idx = torch.where(better, g[i], best), torch.where(better, float(i), idx)
+    return idx
 
 
 class _CategoricalMode(nn.Module):

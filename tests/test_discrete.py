@@ -141,7 +141,8 @@ def test_a_discrete_checkpoint_trains_evaluates_and_samples_reproducibly(tiny_ch
         s1, s2, s3 = (actor_policy(actor, "sample", seed=s)(obs, env.sim.state) for s in (3, 3, 4))
         actor(obs, stochastic_output=True)
         want_expected = actor.distribution.mean.view(4, 3, 3)
-        want_mode = AntCategorical.decode(*(lp.argmax(-1) for lp in actor.distribution._logp.split(BUCKETS, -1)))
+        lp = actor.distribution.params[0].view(4, 3, 17)  # batch-first log-probabilities
+        want_mode = AntCategorical.decode(*(g.argmax(-1) for g in lp.split(BUCKETS, -1)))
     torch.testing.assert_close(mean, want_mode.view(4, 3, 3))
     torch.testing.assert_close(expected, want_expected)
     assert torch.equal(s1, s2) and not torch.equal(s1, s3)
