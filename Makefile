@@ -206,13 +206,15 @@ train-hive-2ep-block: $(STAMP)
 
 # train-hive-2ep with the original's discrete actions (per ant 4 move amounts x 8 egocentric
 # angles and 5 turns, three categoricals: --action-dist discrete, nets.distribution.AntCategorical)
-# instead of the Gaussian, which has no std to cap. The Gaussian runs play 4-9 points better
-# sampled than greedy, and the original trained and played with these buckets. The full
+# instead of the Gaussian. The Gaussian runs play 4-9 points better sampled than greedy, and the
+# original trained and played with these buckets. The entropy bonus is 0.001, not 0.005: at its
+# cap the Gaussian's entropy is constant, so the bonus stops acting on it, while on categoricals
+# it always pulls toward uniform (a first try at 0.005 stayed near uniform, README). The full
 # 120 minutes in fp32 (README, "Two epochs with the original's discrete actions").
 train-hive-2ep-discrete: ITERS = 12000
 train-hive-2ep-discrete: PRECISION = --no-bf16
 train-hive-2ep-discrete: $(STAMP)
-	$(call train_run,hive-2ep-discrete,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2)
+	$(call train_run,hive-2ep-discrete,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001)
 
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
