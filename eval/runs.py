@@ -43,6 +43,7 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "action_dist": model.get("action_dist"),
         "width": model.get("width"),
         "gamma": cfg.get("ppo", {}).get("gamma"),
+        "entropy_coef": cfg.get("ppo", {}).get("entropy_coef"),
         "schedule": cfg.get("ppo", {}).get("schedule"),
         "learning_rate": cfg.get("ppo", {}).get("learning_rate"),
         "worlds": cfg.get("worlds"),
@@ -84,6 +85,8 @@ def runs_markdown(summaries: list[dict]) -> str:
             model += ", discrete actions"
         if s.get("gamma") not in (None, PPOConfig.gamma):
             model += f", gamma {s['gamma']:g}"
+        if s.get("entropy_coef") not in (None, PPOConfig.entropy_coef):
+            model += f", entropy {s['entropy_coef']:g}"
         if s.get("schedule") == "fixed":  # an adaptive rate's starting value says little, so it is not shown
             model += f", fixed lr {s['learning_rate']:g}"
         if s.get("curriculum_start") == 1:

@@ -137,6 +137,12 @@ class AntCategorical(Distribution):
 
     BUCKETS = (4, 8, 5)
     """Move amount, move angle, turn: the logits per ant, in this order."""
+    LOGIT_FLOOR = -30.0
+    """No bucket's logit is taken as more than 30 below its group's best (so no probability
+    under about 1e-13, and no gradient to push one lower). `exp` of a number below about -87
+    underflows, and the CPU's vectorised `exp` is then several times slower: as a trained
+    policy sharpens, its rollouts and updates slowed down (a minibatch pass of the distribution
+    at 4,096 x 5 with logits of spread 40 took 30 ms against 8 with spread 1, one-off)."""
 
     def __init__(self, output_dim: int) -> None:
         super().__init__(output_dim)
@@ -164,10 +170,14 @@ class AntCategorical(Distribution):
             logits: Shape: (..., A * 17): per ant, 4 amount, 8 angle and 5 turn logits.
             mask: Active ants. Shape: (..., A) bool or float; None means all active.
         """
-        xt = self._buckets_first(logits)
-        self._lpt = torch.cat([g - g.logsumexp(0, keepdim=True) for g in self._groups(xt)], dim=0)
+        groups = []
+        for g in self._groups(self._buckets_first(logits)):
+            # relative to the group's best: a shift, which the log-softmax ignores, so detaching it loses no gradient
+            z = (g - g.detach().amax(0, keepdim=True)).clamp_min(self.LOGIT_FLOOR)
+            groups.append(z - z.exp().sum(0, keepdim=True).log())
+        self._lpt = torch.cat(groups, dim=0)
         self._p = self._lpt.exp()  # (17, ..., A), shared by sampling, the entropy and the moments
-        self._mask = (torch.ones(xt.shape[1:], device=logits.device) if mask is None
+        self._mask = (torch.ones(self._lpt.shape[1:], device=logits.device) if mask is None
                       else mask.to(torch.float32))  # (..., A)
 
     @staticmethod

@@ -68,6 +68,19 @@ def test_log_prob_entropy_and_kl_are_torch_categoricals_summed_over_active_ants(
     torch.testing.assert_close(d.kl_divergence(d.params, d.params), torch.zeros(B), atol=1e-6, rtol=0)
 
 
+def test_logits_far_below_their_groups_best_are_floored_and_the_rest_is_unchanged():
+    logits = torch.zeros(2, 17)
+    logits[0, 0], logits[0, 1] = 100.0, 60.0  # amount: 0 leads 1 by 40 and 2, 3 by 100, beyond the floor of 30
+    logits[1, 4:12] = torch.arange(8.0)  # angle: a spread of 7, inside the floor
+    d = dist(logits)
+    lp = d.params[0]  # (2, 17), batch-first
+    floor = AntCategorical.LOGIT_FLOOR
+    torch.testing.assert_close(lp[0, 1:4], torch.full((3,), floor) - torch.log1p(3 * torch.tensor(floor).exp()))
+    torch.testing.assert_close(lp[0, :4].exp().sum(), torch.tensor(1.0), atol=1e-12, rtol=0)
+    torch.testing.assert_close(lp[1, 4:12], torch.arange(8.0).log_softmax(0))  # a spread under 30 is exact
+    assert torch.all(lp >= floor - math.log(8))
+
+
 def test_mean_and_std_are_the_executed_actions_moments_over_all_buckets():
     logits = torch.randn(17, generator=torch.Generator().manual_seed(2))
     d = dist(logits[None])  # one world, one ant

@@ -10,14 +10,16 @@ from eval.runs import runs_markdown, summarize_run
 
 def make_run(root, name, rows, iterations=10, pooling="attention", max_std=None, gamma=0.99, worlds=512,
              curriculum_start=0.3, progress_distance="straight", blocking_barrier=0.0, width=64, model="hive",
-             schedule="adaptive", learning_rate=1e-3, lidar_range=10.0, action_dist="gaussian"):
+             schedule="adaptive", learning_rate=1e-3, lidar_range=10.0, action_dist="gaussian",
+             entropy_coef=0.005):
     run = root / name
     run.mkdir()
     (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (run / "config.json").write_text(json.dumps({"model": {"model": model, "pooling": pooling, "max_std": max_std,
                                                            "width": width, "action_dist": action_dist},
                                                  "ppo": {"gamma": gamma, "steps_per_env": 32, "schedule": schedule,
-                                                         "learning_rate": learning_rate}, "iterations": iterations,
+                                                         "learning_rate": learning_rate, "entropy_coef": entropy_coef},
+                                                 "iterations": iterations,
                                                  "worlds": worlds, "curriculum": {"start": curriculum_start},
                                                  "sim": {"progress_distance": progress_distance,
                                                          "blocking_barrier": blocking_barrier, "lidar_range": lidar_range}}))
@@ -65,6 +67,8 @@ def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
         [summarize_run(tmp_path / "far-sighted")])
     make_run(tmp_path, "buckets", [row(0, 1.0, 3, 0.0, 1.0)], action_dist="discrete")  # the Gaussian is not named
     assert "| buckets | hive, discrete actions | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "buckets")])
+    make_run(tmp_path, "calm", [row(0, 1.0, 3, 0.0, 1.0)], action_dist="discrete", entropy_coef=0.001)  # only off 0.005
+    assert "| calm | hive, discrete actions, entropy 0.001 | 512 x 32 |" in runs_markdown([summarize_run(tmp_path / "calm")])
     make_run(tmp_path, "joint", [row(0, 1.0, 3, 0.0, 1.0)], width=128, model="mlp")  # the MLP's width is per ant
     assert "| joint | mlp | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "joint")])
     assert "| alone | hive, no pooling | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "alone")])
