@@ -9,6 +9,7 @@ from nets.pooling import POOLINGS
 from sim.config import require
 
 MODELS = ("hive", "hive-lstm", "mlp")
+ACTION_DISTS = ("gaussian", "discrete")
 
 
 @dataclass(frozen=True)
@@ -54,7 +55,7 @@ class ModelConfig:
              "mlp_width_per_ant and mlp_layers must be >= 1")
         need(self.init_std > 1e-3, "init_std", "it must be > 1e-3")
         need(self.max_std is None or self.max_std >= self.init_std, "max_std", "it must be None or >= init_std")
-        need(self.action_dist in ("gaussian", "discrete"), "action_dist", "choose gaussian or discrete")
+        need(self.action_dist in ACTION_DISTS, "action_dist", f"choose {' or '.join(ACTION_DISTS)}")
         need(self.action_dist == "gaussian" or self.max_std is None, "max_std",
              "it caps the Gaussian's std, and discrete actions have none, so leave it None with action_dist='discrete'")
 
