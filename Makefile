@@ -303,7 +303,8 @@ ACTION_EVALS ?= \
 	hive-2ep-lr1e-3:results/runs/hive-2ep-lr1e-3/latest.pt:sample:5,8 \
 	hive-2ep-g995:results/runs/hive-2ep-g995/latest.pt:sample:5,8 \
 	hive-2ep-lidar20:results/runs/hive-2ep-lidar20/latest.pt:sample:5,8 \
-	hive-2ep-discrete:results/runs/hive-2ep-discrete/latest.pt:sample:5,8
+	hive-2ep-discrete:results/runs/hive-2ep-discrete/latest.pt:sample:5,8 \
+	hive-2ep-block:results/runs/hive-2ep-block/latest.pt:sample:5,8
 eval-actions: $(STAMP)
 	@for spec in $(ACTION_EVALS); do \
 		set -- $$(echo $$spec | tr : ' '); name=$$1; ckpt=$$2; acts=$$3; sizes=$$4; \
@@ -350,7 +351,7 @@ table: $(STAMP)
 # (README, "Team size"; TEAM_MODELS=hive-lstm:results/checkpoints/hive-lstm.pt redoes one only).
 TEAM_EPISODES ?= 200
 TEAM_MODELS ?= hive:results/checkpoints/hive.pt hive-lstm:results/checkpoints/hive-lstm.pt \
-	hive-2ep:results/runs/hive-2ep/latest.pt \
+	hive-2ep:results/runs/hive-2ep/latest.pt hive-2ep-discrete:results/runs/hive-2ep-discrete/latest.pt \
 	hive-lstm-2ep-cap10-avg:results/runs/hive-lstm-2ep-cap10/avg_4625-5124.pt
 team-size: $(STAMP)
 	mkdir -p results/eval

@@ -140,6 +140,8 @@ class Pairs(NamedTuple):
 
     slots: Tensor  # (2, P, B) int64: slots i and j of each pair
     live: Tensor  # (P, B) bool: both slots exist in this world's level
+    fixed: Tensor  # (4, 2, P, B): half extents x, y (as at box vertex 2), inverse mass and
+    # inverse inertia of side i of each direction: fields no substep changes, gathered once
 
 
 def find_contacts(cfg: SimConfig, st: State, g: Geometry, pairs: Pairs | None = None) -> Contacts:
@@ -320,10 +322,10 @@ def boxes_only(cfg: SimConfig) -> bool:
     return cfg.num_vertices == 4 and cfg.cube_sides == 4
 
 
-def _box_sides(st: State, a: Tensor):
-    """The selected pairs' bodies as boxes, by per-world gathers of 8 numbers per body
-    (centre, rotation, half extents, inverse mass and inertia) instead of the 28 of a
-    polygon's world-frame vertices, planes and vertex weights.
+def _box_sides(st: State, a: Tensor, fixed: Tensor):
+    """The selected pairs' bodies as boxes, by per-world gathers of 4 numbers per body
+    (centre, rotation; half extents and masses come gathered in `fixed`, Pairs.fixed) instead
+    of the 28 of a polygon's world-frame vertices, planes and vertex weights.
 
     Returns:
         corners: world-frame vertices (2, 2, P, V, B) of each direction's side i, in
@@ -331,10 +333,8 @@ def _box_sides(st: State, a: Tensor):
         edge e's plane of each direction's side j, with that plane's normal; centres
         (2, 2, P, 1, B); wi, ii (2, P, 1, B) of side i.
     """
-    lv = st.level
-    half = lv.poly_local[:, :, 2]  # (2, K, B): box_vertices puts (+w, +h) at vertex 2
-    fields = torch.stack([*st.poly_pos, *st.poly_rot, *half, lv.poly_inv_mass, lv.poly_inv_inertia])  # (8, K, B)
-    px, py, c, s, hx, hy, wi, ii = take(fields, a, 1)  # (2, P, B) each, side i of each direction
+    px, py, c, s = take(torch.stack([*st.poly_pos, *st.poly_rot]), a, 1)  # (2, P, B) each, side i of each direction
+    hx, hy, wi, ii = fixed
     sx = constant((-1.0, 1.0, 1.0, -1.0), px.device)[:, None]  # (V, 1) corner signs
     sy = constant((-1.0, -1.0, 1.0, 1.0), px.device)[:, None]
     ux, uy = (hx * c)[:, :, None], (hx * s)[:, :, None]  # half extents along the body axes
@@ -389,7 +389,10 @@ def select_pairs(cfg: SimConfig, st: State, g: Geometry) -> Pairs | None:
     P = min(cfg.contact_pairs, len(I0))
     sep, it, jt = pair_separation(cfg, st, g)
     near, sel = torch.topk(sep, P, dim=0, largest=False, sorted=False)  # (P, B)
-    return Pairs(torch.stack([it[sel], jt[sel]]), near < math.inf)
+    slots = torch.stack([it[sel], jt[sel]])
+    lv = st.level
+    fixed = torch.stack([*lv.poly_local[:, :, 2], lv.poly_inv_mass, lv.poly_inv_inertia])  # (4, K, B)
+    return Pairs(slots, near < math.inf, take(fixed, slots, 1))
 
 
 def _poly_poly(cfg: SimConfig, st: State, g: Geometry, pairs: Pairs | None, boxes: bool | None = None):
@@ -408,7 +411,7 @@ def _poly_poly(cfg: SimConfig, st: State, g: Geometry, pairs: Pairs | None, boxe
     a = pairs.slots  # (2, P, B): side i of each direction; side j is a.flip(0)
     mask = pairs.live[None, :, None]  # (1, P, 1, B); a vertex inside j means the boxes overlap
     if boxes_only(cfg) if boxes is None else boxes:
-        (qx, qy), inside, ci, wi, ii = _box_sides(st, a)
+        (qx, qy), inside, ci, wi, ii = _box_sides(st, a, pairs.fixed)
     else:
         (qx, qy), inside, ci, wi, ii, real = _polygon_sides(st, g, a)
         mask = mask & real

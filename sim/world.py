@@ -114,7 +114,8 @@ class Sim:
         block_worlds: step the worlds in blocks of at most this many, one after another (cache
             blocking). It paid while LiDAR and contacts built (K, ...) intermediates (at 4096
             worlds: one block 28k env-steps/s, blocks of 1024 39k); since they fold per slot,
-            4096 worlds run faster as one block than as four (36k against 32.5k, back to back).
+            4096 worlds run faster as one block than as four (36k against 32.5k, back to back;
+            a later session: blocks of 2048 and 1024 ran at 0.93x and 0.86x, interleaved).
     """
 
     def __init__(self, cfg: SimConfig, num_worlds: int, device: str | torch.device = "cpu", world_offset: int = 0,

@@ -320,6 +320,16 @@ def test_broad_phase_pairs_that_do_not_touch_give_no_contacts():
     live = dict(zip(map(tuple, pairs.slots[:, :, 0].T.tolist()), pairs.live[:, 0].tolist()))
     assert {(0, 1), (0, 2), (1, 2)} <= slots and len(slots) == 6  # three live pairs, three with an empty slot
     assert sum(live.values()) == 3
+    # The fields no substep changes come gathered once per step, side i of each direction: half
+    # extents, inverse mass, inverse inertia 1 / (m (hx^2 + hy^2) / 3), by hand for the live slots.
+    by_hand = {0: (1.5, 1.5, 1 / cfg.macguffin_mass, 1 / (cfg.macguffin_mass * 1.5)),
+               1: (0.5, 0.5, 1 / cfg.cube_mass, 1 / (cfg.cube_mass / 6)),
+               2: (0.5, 0.5, 1 / cfg.cube_mass, 1 / (cfg.cube_mass / 6))}
+    for d in range(2):
+        for p in range(pairs.slots.shape[1]):
+            k = int(pairs.slots[d, p, 0])
+            if k in by_hand:
+                assert torch.allclose(pairs.fixed[:, d, p, 0], torch.tensor(by_hand[k])), (d, p, k)
     for boxes_path in (True, False):
         c, slot_i = physics._poly_poly(cfg, st, g, pairs, boxes=boxes_path)
         per_pair = (c.lam > 0).sum(dim=(0, 2))[:, 0]  # vertex contacts of each selected pair
