@@ -140,8 +140,8 @@ class Pairs(NamedTuple):
 
     slots: Tensor  # (2, P, B) int64: slots i and j of each pair
     live: Tensor  # (P, B) bool: both slots exist in this world's level
-    fixed: Tensor  # (4, 2, P, B): half extents x, y (as at box vertex 2), inverse mass and
-    # inverse inertia of side i of each direction: fields no substep changes, gathered once
+    fixed: Tensor  # (4, 2, P, B): half extents x, y (box vertex 2; the box path's), inverse mass
+    # and inverse inertia of side i of each direction: fields no substep changes, gathered once
 
 
 def find_contacts(cfg: SimConfig, st: State, g: Geometry, pairs: Pairs | None = None) -> Contacts:
@@ -356,9 +356,10 @@ def _box_sides(st: State, a: Tensor, fixed: Tensor):
     return corners, inside, centres, wi[:, :, None], ii[:, :, None]
 
 
-def _polygon_sides(st: State, g: Geometry, a: Tensor):
+def _polygon_sides(st: State, g: Geometry, a: Tensor, fixed: Tensor):
     """`_box_sides` for any convex polygons: world-frame vertices and planes by per-world
-    gathers; also returns which vertices of side i are real (not padding), (2, P, V, B)."""
+    gathers (the masses from `fixed`, Pairs.fixed); also returns which vertices of side i are
+    real (not padding), (2, P, V, B)."""
     lv = st.level
     b = a.flip(0)  # side j
     corners = take(g.verts, a, 1)  # (2, 2, P, V, B): the vertices of side i
@@ -370,7 +371,7 @@ def _polygon_sides(st: State, g: Geometry, a: Tensor):
         return off[:, :, e, None] - (n_x * qx + n_y * qy), n_x, n_y
 
     centres = take(st.poly_pos, a, 1)[..., None, :]  # (2, 2, P, 1, B)
-    wi, ii = take(lv.poly_inv_mass, a, 0)[:, :, None], take(lv.poly_inv_inertia, a, 0)[:, :, None]  # (2, P, 1, B)
+    wi, ii = fixed[2][:, :, None], fixed[3][:, :, None]  # (2, P, 1, B)
     return corners, inside, centres, wi, ii, take(lv.poly_vertex_weight, a, 0) > 0
 
 
@@ -413,7 +414,7 @@ def _poly_poly(cfg: SimConfig, st: State, g: Geometry, pairs: Pairs | None, boxe
     if boxes_only(cfg) if boxes is None else boxes:
         (qx, qy), inside, ci, wi, ii = _box_sides(st, a, pairs.fixed)
     else:
-        (qx, qy), inside, ci, wi, ii, real = _polygon_sides(st, g, a)
+        (qx, qy), inside, ci, wi, ii, real = _polygon_sides(st, g, a, pairs.fixed)
         mask = mask & real
     depth = nx = ny = None
     for e in range(qx.shape[2]):  # edge e of side j
