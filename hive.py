@@ -137,6 +137,9 @@ class Eval:
     """Fewest barriers a level gets (default: as trained)."""
     cubes: int | None = None
     """Movable cubes (default: as trained, 5)."""
+    ant_force: float | None = None
+    """Force of an ant's full move action (default: as trained, 100). Outside the protocol: a
+    probe of whether more ants help by their force (A ants push with at most A x this)."""
     actions: Literal["mean", "expected", "sample"] = "mean"
     """How the checkpoint's Gaussian N(m, s^2) becomes actions: the protocol's greedy mean m;
     'expected', the mean of the clipped action the world executes, E[clip(a, -1, 1)]
@@ -270,7 +273,8 @@ def run_eval(args: Eval) -> dict:
     info = load_checkpoint(args.ckpt)["infos"]["hive"] if args.ckpt else None
     trained_ants = info["num_ants"] if info else SimConfig().num_ants
     sizes = parse_team_sizes(args.ants) if args.ants else [trained_ants]
-    conditions = dict(barriers=args.barriers, min_barriers=args.min_barriers, cubes=args.cubes)
+    conditions = dict(barriers=args.barriers, min_barriers=args.min_barriers, cubes=args.cubes,
+                      ant_force=args.ant_force)
     # several team sizes: one world of max(sizes) ant slots, the unused ones masked out, so the
     # compiled step is built once (the active ants start as in a world of their own size); not
     # for a model that observes agent ids, which are scaled by the slot count

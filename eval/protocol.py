@@ -126,11 +126,14 @@ def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | to
 
 
 def evaluation_config(trained: SimConfig, num_ants: int, seed: int, barriers: int | None = None,
-                      min_barriers: int | None = None, cubes: int | None = None) -> SimConfig:
+                      min_barriers: int | None = None, cubes: int | None = None,
+                      ant_force: float | None = None) -> SimConfig:
     """The world an evaluation plays: the trained world with ``num_ants`` ants, all active,
     on the held-out levels of ``seed``, always at the paper's difficulty (no curriculum, no
     extra blocking barriers) and with the paper's straight-line progress;
-    optionally with other barrier or cube counts (generalisation probes)."""
+    optionally with other barrier or cube counts (generalisation probes) or another force per
+    ant (a team of A ants pushes with at most A x ``ant_force``: a probe of whether more ants
+    help by their force or by where they are)."""
     changes = {"num_ants": num_ants, "min_active_ants": None, "seed": eval_level_seed(seed),
                "goal_distance_scale": 1.0, "ant_spawn_radius": None,
                "progress_distance": "straight", "blocking_barrier": 0.0}
@@ -140,6 +143,8 @@ def evaluation_config(trained: SimConfig, num_ants: int, seed: int, barriers: in
         changes["min_barriers"] = min_barriers
     if cubes is not None:
         changes["num_cubes"] = cubes
+    if ant_force is not None:
+        changes["ant_force"] = ant_force
     return trained.replace(**changes)
 
 
@@ -165,7 +170,7 @@ def evaluate_checkpoint(path: str | Path, num_ants: int | None, episodes: int, s
     ep = run_episodes(actor_policy(actor, actions, seed), sim, episodes, device, compile, progress=progress,
                       reset=actor.reset, active=team if slots else None)
     return {"ants": team, "model": model.model, "pooling": model.pooling, "seed": seed,
-            "actions": actions,
+            "actions": actions, **{k: v for k, v in conditions.items() if v is not None},
             **summarize(ep, sim.max_steps)}, ep
 
 

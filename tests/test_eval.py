@@ -217,3 +217,20 @@ def test_actor_policy_actions_are_the_mean_its_clipped_expectation_or_seeded_dra
     assert 0.3 < noise.std() < 3 and not torch.equal(s1, mean)
     with pytest.raises(ValueError, match="actions = 'greedy' is not one of mean, expected, sample"):
         actor_policy(actor, "greedy")
+
+
+def test_a_weaker_push_per_ant_is_a_probe_the_summary_names(ckpts, capsys):
+    """--ant-force changes only each ant's force: four ants at 20 push with at most 80, under
+    the MacGuffin's ground friction (0.5 x 20 kg x 9.8 = 98), so it cannot move."""
+    from eval.policies import scripted_policy
+    from eval.protocol import evaluation_config, run_episodes
+
+    base = SimConfig(num_cubes=0, max_barriers=0, max_steps=120)
+    full, weak = evaluation_config(base, 4, seed=5), evaluation_config(base, 4, seed=5, ant_force=20.0)
+    assert weak.ant_force == 20.0 and weak.replace(ant_force=full.ant_force) == full
+    moved, stuck = (run_episodes(scripted_policy(c), c, 4, progress=False) for c in (full, weak))
+    assert stuck.progress.abs().max() < 1e-3 < moved.progress.min()
+    hive.main(["eval", "--ckpt", ckpts["hive"], *FAST, "--ant-force", "50"])
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["ant_force"] == 50.0
+    assert hive.main(["eval", "--ckpt", ckpts["hive"], *FAST, "--ant-force", "-1"]) == 2
+    assert "SimConfig.ant_force = -1.0 is invalid: it must be a finite number > 0." in capsys.readouterr().err
