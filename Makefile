@@ -227,8 +227,9 @@ train-hive-lstm-2ep-discrete: $(STAMP)
 
 # The pooling ablation at the best recipe: train-hive-2ep-discrete with no communication (each
 # ant acts on its own observation). The first ablation, at 23.8M env-steps, found no pooling as
-# good as attention; this asks it again of a better-trained model, at equal env-steps. The full
-# 120 minutes in fp32 (README, "No pooling at the best recipe").
+# good as attention; this asks it again of a better-trained model, at equal env-steps. Meant for
+# 120 minutes in fp32; stopped after iteration 4,500 (73.7M env-steps, 100 min), the attention
+# run's checkpoint it is compared with; this target continues it (README, "No pooling at the best recipe").
 train-hive-2ep-discrete-nopool: ITERS = 12000
 train-hive-2ep-discrete-nopool: PRECISION = --no-bf16
 train-hive-2ep-discrete-nopool: $(STAMP)
