@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -228,12 +228,22 @@ train-hive-lstm-2ep-discrete: $(STAMP)
 # The pooling ablation at the best recipe: train-hive-2ep-discrete with no communication (each
 # ant acts on its own observation). The first ablation, at 23.8M env-steps, found no pooling as
 # good as attention; this asks it again of a better-trained model, at equal env-steps. Meant for
-# 120 minutes in fp32; stopped after iteration 4,500 (73.7M env-steps, 100 min), the attention
-# run's checkpoint it is compared with; this target continues it (README, "No pooling at the best recipe").
+# 120 minutes in fp32: stopped after iteration 4,500 (73.7M env-steps, 100 min), the attention
+# run's checkpoint it is compared with, then continued to the 120 minutes (86.9M env-steps) in a
+# later session (README, "No pooling at the best recipe").
 train-hive-2ep-discrete-nopool: ITERS = 12000
 train-hive-2ep-discrete-nopool: PRECISION = --no-bf16
 train-hive-2ep-discrete-nopool: $(STAMP)
 	$(call train_run,hive-2ep-discrete-nopool,--model hive --pooling none --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001)
+
+# A second seed of the best recipe, train-hive-2ep-discrete with --seed 2: every comparison
+# so far pairs runs on the same evaluation levels (McNemar), which measures the levels' noise,
+# not the training seed's. Meant for 120 minutes in fp32.
+train-hive-2ep-discrete-seed2: ITERS = 12000
+train-hive-2ep-discrete-seed2: PRECISION = --no-bf16
+train-hive-2ep-discrete-seed2: SEED = 2
+train-hive-2ep-discrete-seed2: $(STAMP)
+	$(call train_run,hive-2ep-discrete-seed2,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001)
 
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)

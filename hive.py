@@ -140,6 +140,10 @@ class Eval:
     ant_force: float | None = None
     """Force of an ant's full move action (default: as trained, 100). Outside the protocol: a
     probe of whether more ants help by their force (A ants push with at most A x this)."""
+    ant_mass: float | None = None
+    """Mass of an ant (default: as trained, 0.2). Outside the protocol: an ant starts each step
+    at rest, so its speed scales with force / mass; scale both to give more push at the same
+    speed."""
     actions: Literal["mean", "expected", "sample"] = "mean"
     """How the checkpoint's Gaussian N(m, s^2) becomes actions: the protocol's greedy mean m;
     'expected', the mean of the clipped action the world executes, E[clip(a, -1, 1)]
@@ -274,7 +278,7 @@ def run_eval(args: Eval) -> dict:
     trained_ants = info["num_ants"] if info else SimConfig().num_ants
     sizes = parse_team_sizes(args.ants) if args.ants else [trained_ants]
     conditions = dict(barriers=args.barriers, min_barriers=args.min_barriers, cubes=args.cubes,
-                      ant_force=args.ant_force)
+                      ant_force=args.ant_force, ant_mass=args.ant_mass)
     # several team sizes: one world of max(sizes) ant slots, the unused ones masked out, so the
     # compiled step is built once (the active ants start as in a world of their own size); not
     # for a model that observes agent ids, which are scaled by the slot count

@@ -127,13 +127,15 @@ def run_episodes(policy: Policy, sim: SimConfig, episodes: int, device: str | to
 
 def evaluation_config(trained: SimConfig, num_ants: int, seed: int, barriers: int | None = None,
                       min_barriers: int | None = None, cubes: int | None = None,
-                      ant_force: float | None = None) -> SimConfig:
+                      ant_force: float | None = None, ant_mass: float | None = None) -> SimConfig:
     """The world an evaluation plays: the trained world with ``num_ants`` ants, all active,
     on the held-out levels of ``seed``, always at the paper's difficulty (no curriculum, no
     extra blocking barriers) and with the paper's straight-line progress;
     optionally with other barrier or cube counts (generalisation probes) or another force per
     ant (a team of A ants pushes with at most A x ``ant_force``: a probe of whether more ants
-    help by their force or by where they are)."""
+    help by their force or by where they are) or mass per ant. Ants start each step at rest
+    (``zero_ant_velocity``), so their speed scales with ``ant_force / ant_mass``: scaling both
+    by one factor gives more push at the trained speed."""
     changes = {"num_ants": num_ants, "min_active_ants": None, "seed": eval_level_seed(seed),
                "goal_distance_scale": 1.0, "ant_spawn_radius": None,
                "progress_distance": "straight", "blocking_barrier": 0.0}
@@ -145,6 +147,8 @@ def evaluation_config(trained: SimConfig, num_ants: int, seed: int, barriers: in
         changes["num_cubes"] = cubes
     if ant_force is not None:
         changes["ant_force"] = ant_force
+    if ant_mass is not None:
+        changes["ant_mass"] = ant_mass
     return trained.replace(**changes)
 
 

@@ -234,3 +234,32 @@ def test_a_weaker_push_per_ant_is_a_probe_the_summary_names(ckpts, capsys):
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["ant_force"] == 50.0
     assert hive.main(["eval", "--ckpt", ckpts["hive"], *FAST, "--ant-force", "-1"]) == 2
     assert "SimConfig.ant_force = -1.0 is invalid: it must be a finite number > 0." in capsys.readouterr().err
+
+
+def test_ant_mass_with_ant_force_gives_more_push_at_the_trained_speed(ckpts, capsys):
+    """An ant starts each step at rest, so a full drive covers sum_k k h^2 (F/m - mu g) =
+    10 h^2 (F/m - mu g) per step (4 substeps of h = 0.01 s): 0.4951 at F = 100, m = 0.2 and
+    again at F = 200, m = 0.4 (the probe's premise: more push, same speed), 0.9951 at F = 200,
+    m = 0.2. The summary names the mass; a bad one gives one error sentence."""
+    from eval.protocol import evaluation_config
+    from sim.scene import make_scene
+    from sim.world import Sim
+
+    base = SimConfig(num_cubes=0, max_barriers=0)
+    mu_g = base.ground_friction * base.gravity
+    for force, mass in ((None, None), (200.0, None), (200.0, 0.4)):
+        cfg = evaluation_config(base, 1, seed=5, ant_force=force, ant_mass=mass)
+        assert cfg.replace(ant_force=base.ant_force, ant_mass=base.ant_mass) == evaluation_config(base, 1, seed=5)
+        sim = Sim(cfg, 1)
+        sim.set_state(make_scene(cfg, ants=[(-10.0, 0.0, 0.0)], boxes={}))
+        drive = torch.zeros(1, cfg.num_ants, 3)
+        drive[..., 0] = 1.0
+        for _ in range(5):
+            sim.step(drive)
+        expect = 5 * 10 * 0.01 ** 2 * (cfg.ant_force / cfg.ant_mass - mu_g)
+        assert sim.state.ant_pos[0, 0, 0].item() + 10.0 == pytest.approx(expect, abs=1e-4)
+    hive.main(["eval", "--ckpt", ckpts["hive"], *FAST, "--ant-force", "160", "--ant-mass", "0.32"])
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert (summary["ant_force"], summary["ant_mass"]) == (160.0, 0.32)
+    assert hive.main(["eval", "--ckpt", ckpts["hive"], *FAST, "--ant-mass", "0"]) == 2
+    assert "SimConfig.ant_mass = 0.0 is invalid: it must be a finite number > 0." in capsys.readouterr().err

@@ -335,3 +335,19 @@ def test_broad_phase_pairs_that_do_not_touch_give_no_contacts():
         per_pair = (c.lam > 0).sum(dim=(0, 2))[:, 0]  # vertex contacts of each selected pair
         for p, n in zip(pairs.slots[:, :, 0].T.tolist(), per_pair.tolist()):
             assert (n > 0) == (sorted(p) == [0, 1]), (p, n)
+
+
+def test_push_table_open_speed_is_capped_and_barrier_speed_grows_with_the_push():
+    """scripts/push_table.py: in the open, ants that start each step at rest cap the
+    MacGuffin's speed (3 and 8 ants within 20% of each other after 2 s, under an ant's own mean
+    speed of 12.4 units/s, 0.495 units a step); pressed into a barrier, Coulomb's contact
+    friction holds it back, so there 8 ants beat 5, and 5 go faster with that friction off."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from push_table import macguffin_speed
+
+    open3, open8 = (macguffin_speed("open", n, 0.5, 50) for n in (3, 8))
+    assert 8.0 < open3 < open8 < 1.2 * open3 < 12.4
+    bar5, bar8, bar5_free = (macguffin_speed("barrier", n, mu, 50) for n, mu in ((5, 0.5), (8, 0.5), (5, 0.0)))
+    assert 0.0 < bar5 < 0.7 * bar8 and bar5 < 0.7 * bar5_free and bar5_free < open3
