@@ -12,7 +12,7 @@ Examples:
     python hive.py table --runs results/checkpoints/hive.pt results/checkpoints/mlp.pt --episodes 1000
     python hive.py table --kind pooling --runs results/checkpoints/hive.pt results/runs/pool-mean/latest.pt
     python hive.py plot --kind curves --inputs logs/hive logs/mlp --smooth 10
-    python hive.py runs --inputs results/runs/hive results/runs/hive-lstm --last 100
+    python hive.py runs --inputs results/runs/hive results/runs/hive-lstm --last 100 --window 500
     python hive.py replay --ckpt results/checkpoints/hive.pt --ants 8 --out episode.rrd --strip strip.png
     python hive.py replay --policy scripted --rays --out scripted.rrd
 
@@ -243,6 +243,9 @@ class Runs:
     """Training success and policy std over each run's last LAST iterations."""
     out: str | None = None
     """Also write the markdown table here (and OUT with .json for the summaries)."""
+    window: int | None = None
+    """Also a second table: each run's training success over windows of WINDOW iterations, side
+    by side (how two seeds or recipes compare along the way)."""
 
 
 def parse_team_sizes(spec: str) -> list[int]:
@@ -375,15 +378,24 @@ def run_table(args: Table) -> dict:
 
 
 def run_runs(args: Runs) -> list[dict]:
-    from eval.runs import runs_markdown, summarize_run
+    from eval.runs import runs_markdown, summarize_run, windowed_success, windows_markdown
 
     if args.last < 1:
         raise ConfigError(f"--last ({args.last}) must be >= 1.")
+    if args.window is not None and args.window < 1:
+        raise ConfigError(f"--window ({args.window}) must be >= 1 iteration.")
     try:
         summaries = [summarize_run(p, args.last) for p in args.inputs]
+        names = [s["run"] for s in summaries]
+        names = names if len(set(names)) == len(names) else list(args.inputs)  # logs/X beside results/runs/X
+        windows = {n: windowed_success(p, args.window) for n, p in zip(names, args.inputs)} if args.window else None
     except (FileNotFoundError, KeyError, ValueError, json.JSONDecodeError) as e:
         raise ConfigError(f"--inputs cannot be read as training runs: {type(e).__name__}: {e}") from None
     md = runs_markdown(summaries)
+    if windows is not None:
+        md += f"\nTraining success per {args.window:,} iterations:\n\n" + windows_markdown(windows, args.window)
+        for s, n in zip(summaries, windows):
+            s["windows"] = windows[n]
     print(md, end="")
     if args.out:
         out = Path(args.out)

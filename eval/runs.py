@@ -104,3 +104,45 @@ def runs_markdown(summaries: list[dict]) -> str:
                      f"{num(s['env_steps_per_s'], ',.0f')} | {full} | {num(s['last_success_rate'], '.2f')} "
                      f"({s['last_iterations']}) | {num(s['last_policy_std'], '.1f')} |")
     return "\n".join(lines) + "\n"
+
+
+def windowed_success(run: str | Path, window: int) -> list[dict]:
+    """Training success of a run over windows of ``window`` iterations (iterations 0 to
+    window - 1, window to 2 window - 1, ...; the last one may be cut short), weighted by the
+    episodes that ended in each iteration: how two seeds or recipes compare along the way,
+    which one number at the end does not say."""
+    if window < 1:
+        raise ValueError(f"window ({window}) must be >= 1.")
+    groups: dict[int, list[dict]] = {}
+    for r in read_metrics(Path(run)):
+        groups.setdefault(r["iteration"] // window, []).append(r)
+    out: list[dict] = []
+    for k in sorted(groups):
+        part = groups[k]
+        episodes = sum(r["episodes"] for r in part)
+        successes = sum(round(r["success_rate"] * r["episodes"]) for r in part if r["episodes"])
+        out.append({"first_iteration": k * window, "last_iteration": max(r["iteration"] for r in part),
+                    "env_steps": max(r["env_steps"] for r in part), "episodes": episodes,
+                    "success_rate": successes / episodes if episodes else None})
+    return out
+
+
+def windows_markdown(runs: dict[str, list[dict]], window: int) -> str:
+    """Runs' windowed training success side by side, one row per window of ``window``
+    iterations; a cell is '-' where a run has no episodes in the window, and names the last
+    iteration where the run stopped inside it."""
+    names = list(runs)
+    by_start = {name: {w["first_iteration"]: w for w in rows} for name, rows in runs.items()}
+    starts = sorted({s for rows in by_start.values() for s in rows})
+    lines = ["| iterations | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for start in starts:
+        cells = []
+        for name in names:
+            w = by_start[name].get(start)
+            if w is None or w["success_rate"] is None:
+                cells.append("-")
+                continue
+            cut = "" if w["last_iteration"] == start + window - 1 else f" (to {w['last_iteration']:,})"
+            cells.append(f"{w['success_rate']:.3f}{cut}")
+        lines.append(f"| {start:,}-{start + window - 1:,} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

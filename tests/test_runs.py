@@ -123,3 +123,26 @@ def test_paired_evaluations_by_hand(tmp_path):
     with pytest.raises(ValueError, match="disagree on world 0's 'start_blocked'"):
         pr.paired(a, other)
     assert set(pr.paired(other, other)) == {"all", "blocked"}  # no open level: no open split
+
+
+def test_windowed_training_success_by_hand(tmp_path, capsys):
+    """Windows of 2 iterations over 5: (0, 1), (2, 3), (4,) cut short; each weighted by the
+    episodes that ended in it, a window with none is '-'. Two runs side by side, the shorter
+    one '-' where it had stopped; runs of one folder name are told apart by their paths."""
+    from eval.runs import windowed_success, windows_markdown
+
+    a = make_run(tmp_path, "a", [row(0, 0.3, 4, 0.25, 1.0), row(1, 0.3, 6, 0.5, 1.0), row(2, 1.0, 0, None, 1.0),
+                                 row(3, 1.0, 0, None, 1.0), row(4, 1.0, 5, 0.4, 1.0)])
+    w = windowed_success(a, 2)
+    assert [(x["first_iteration"], x["last_iteration"], x["episodes"]) for x in w] == [(0, 1, 10), (2, 3, 0), (4, 4, 5)]
+    assert w[0]["success_rate"] == pytest.approx(4 / 10) and w[1]["success_rate"] is None  # (1 + 3) of 10
+    assert w[2]["success_rate"] == pytest.approx(2 / 5) and w[2]["env_steps"] == 5000
+    (tmp_path / "other").mkdir()
+    b = make_run(tmp_path / "other", "a", [row(0, 0.3, 2, 1.0, 1.0), row(1, 0.3, 2, 0.5, 1.0)])
+    md = windows_markdown({"a": w, "b": windowed_success(b, 2)}, 2)
+    assert "| 0-1 | 0.400 | 0.750 |" in md and "| 2-3 | - | - |" in md and "| 4-5 | 0.400 (to 4) | - |" in md
+    assert hive.main(["runs", "--inputs", str(a), str(b), "--window", "2", "--out", str(tmp_path / "r.md")]) == 0
+    assert f"| iterations | {a} | {b} |" in capsys.readouterr().out
+    assert [x["success_rate"] for x in json.loads((tmp_path / "r.json").read_text())[1]["windows"]] == [0.75]
+    assert hive.main(["runs", "--inputs", str(a), "--window", "0"]) == 2
+    assert "--window (0) must be >= 1 iteration." in capsys.readouterr().err
