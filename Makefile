@@ -238,7 +238,8 @@ train-hive-2ep-discrete-nopool: $(STAMP)
 
 # A second seed of the best recipe, train-hive-2ep-discrete with --seed 2: every comparison
 # so far pairs runs on the same evaluation levels (McNemar), which measures the levels' noise,
-# not the training seed's. Meant for 120 minutes in fp32.
+# not the training seed's. 102.8M env-steps in 120 min in fp32, 4-18 points behind seed 1 at its
+# checkpoints (README, "A second seed of the best recipe").
 train-hive-2ep-discrete-seed2: ITERS = 12000
 train-hive-2ep-discrete-seed2: PRECISION = --no-bf16
 train-hive-2ep-discrete-seed2: SEED = 2
