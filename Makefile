@@ -334,7 +334,9 @@ ACTION_EVALS ?= \
 	hive-2ep-g995:results/runs/hive-2ep-g995/latest.pt:sample:5,8 \
 	hive-2ep-lidar20:results/runs/hive-2ep-lidar20/latest.pt:sample:5,8 \
 	hive-2ep-discrete:results/runs/hive-2ep-discrete/latest.pt:sample:5,8 \
-	hive-2ep-block:results/runs/hive-2ep-block/latest.pt:sample:5,8
+	hive-2ep-block:results/runs/hive-2ep-block/latest.pt:sample:5,8 \
+	hive-2ep-discrete-nopool:results/runs/hive-2ep-discrete-nopool/latest.pt:sample:5,8 \
+	hive-2ep-discrete-seed2:results/runs/hive-2ep-discrete-seed2/latest.pt:sample:5,8
 eval-actions: $(STAMP)
 	@for spec in $(ACTION_EVALS); do \
 		set -- $$(echo $$spec | tr : ' '); name=$$1; ckpt=$$2; acts=$$3; sizes=$$4; \
