@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -245,6 +245,14 @@ train-hive-2ep-discrete-seed2: PRECISION = --no-bf16
 train-hive-2ep-discrete-seed2: SEED = 2
 train-hive-2ep-discrete-seed2: $(STAMP)
 	$(call train_run,hive-2ep-discrete-seed2,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001)
+
+# A second seed of the no-pooling run, train-hive-2ep-discrete-nopool with --seed 2, so that the
+# pooling ablation at the best recipe compares two seeds of each (README, "No pooling, a second seed").
+train-hive-2ep-discrete-nopool-seed2: ITERS = 12000
+train-hive-2ep-discrete-nopool-seed2: PRECISION = --no-bf16
+train-hive-2ep-discrete-nopool-seed2: SEED = 2
+train-hive-2ep-discrete-nopool-seed2: $(STAMP)
+	$(call train_run,hive-2ep-discrete-nopool-seed2,--model hive --pooling none --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001)
 
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)

@@ -113,9 +113,11 @@ class Eval:
 
     ckpt: str | None = None
     """Checkpoint written by `hive.py train` (a run's latest.pt or model_<it>.pt)."""
-    policy: Literal["checkpoint", "scripted", "random"] = "checkpoint"
+    policy: Literal["checkpoint", "scripted", "detour", "random"] = "checkpoint"
     """Who plays: the checkpoint's actor (see --actions), or (no --ckpt) a reference without learning:
-    the scripted push of eval.policies, or uniform random actions, on the default world."""
+    the scripted push of eval.policies straight at the goal, the same push along the shortest
+    route round the barriers (detour; it reads the level), or uniform random actions, on the
+    default world."""
     ants: str = ""
     """Team size(s): 8, a range 1-16 or a list 5,8 (default: as trained)."""
     episodes: int = 1000
@@ -163,8 +165,9 @@ class Replay:
     """Rerun file to write."""
     ckpt: str | None = None
     """Checkpoint whose greedy actor plays (default: --policy)."""
-    policy: Literal["scripted", "random"] = "scripted"
-    """Without --ckpt: a hand-written push (eval.policies.scripted_policy) or uniform random actions."""
+    policy: Literal["scripted", "detour", "random"] = "scripted"
+    """Without --ckpt: a hand-written push (eval.policies.scripted_policy), the same push round the
+    barriers (eval.policies.detour_policy) or uniform random actions."""
     ants: int | None = None
     """Team size (default: as trained, or 5)."""
     seed: int = 5
@@ -264,7 +267,7 @@ def parse_team_sizes(spec: str) -> list[int]:
 
 
 def run_eval(args: Eval) -> dict:
-    from eval.policies import random_policy, scripted_policy
+    from eval.policies import reference_policy
     from eval.protocol import evaluate_checkpoint, evaluation_config, run_episodes, summarize, write_rows
     from ppo.checkpoint import load_checkpoint
 
@@ -273,10 +276,11 @@ def run_eval(args: Eval) -> dict:
     if args.seed < 0:
         raise ConfigError(f"--seed ({args.seed}) must be >= 0.")
     if (args.policy == "checkpoint") == (args.ckpt is None):
-        raise ConfigError("give --ckpt (a trained model) or --policy scripted|random (a reference), not both or neither.")
+        raise ConfigError("give --ckpt (a trained model) or --policy scripted|detour|random (a reference), not both or "
+                          "neither.")
     if args.actions != "mean" and args.ckpt is None:
         raise ConfigError(f"--actions {args.actions} is for a checkpoint's action distribution; give --ckpt with it "
-                          "(the scripted and random policies take --actions mean).")
+                          "(the scripted, detour and random policies take --actions mean).")
     info = load_checkpoint(args.ckpt)["infos"]["hive"] if args.ckpt else None
     trained_ants = info["num_ants"] if info else SimConfig().num_ants
     sizes = parse_team_sizes(args.ants) if args.ants else [trained_ants]
@@ -296,7 +300,7 @@ def run_eval(args: Eval) -> dict:
                                         actions=args.actions, **conditions)
         else:
             sim = evaluation_config(SimConfig(), A, args.seed, **conditions)
-            policy = scripted_policy(sim) if args.policy == "scripted" else random_policy(args.seed)
+            policy = reference_policy(args.policy, sim, args.seed)
             ep = run_episodes(policy, sim.replace(num_ants=slots or A), args.episodes, args.device, args.compile,
                               progress=not args.json, active=A if slots else None)
             r = {"ants": A, "model": args.policy, "pooling": None, "seed": args.seed, **summarize(ep, sim.max_steps)}
@@ -323,7 +327,7 @@ def run_eval(args: Eval) -> dict:
 
 def run_replay(args: Replay) -> None:
     from eval.protocol import evaluation_config
-    from eval.policies import actor_policy, random_policy, scripted_policy
+    from eval.policies import actor_policy, reference_policy
     from eval.replay import record_replay
     from ppo.checkpoint import load_policy
 
@@ -339,7 +343,7 @@ def run_replay(args: Replay) -> None:
         policy, who = actor_policy(actor), f"{model.model} ({model.pooling}) from {args.ckpt}"
     else:
         cfg = evaluation_config(args.sim, args.ants or args.sim.num_ants, args.seed)
-        policy = scripted_policy(cfg) if args.policy == "scripted" else random_policy(args.seed)
+        policy = reference_policy(args.policy, cfg, args.seed)
         who = f"the {args.policy} policy"
     r = record_replay(cfg, policy, args.out, args.episodes, args.world, args.rays, actor, args.max_steps,
                       args.device, args.strip, args.frames)

@@ -1,5 +1,5 @@
 """Policies that play the world: (obs, state) -> actions (B, A, 3). A trained actor acts on
-the observation only; the scripted push reads the true state; random ignores both."""
+the observation only; the scripted push and the detour read the true state; random ignores both."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import torch
 from tensordict import TensorDict
 
 from nets.distribution import AntCategorical
+from sim import path
 from sim.config import SimConfig
 from sim.state import State
 
@@ -26,17 +27,18 @@ def random_policy(seed: int = 0) -> Policy:
     return act
 
 
-def scripted_policy(cfg: SimConfig) -> Policy:
-    """A hand-written push, from the true state: each ant walks round the MacGuffin to a
-    spot behind it (on the side away from the goal; ants spread along that side), then
-    drives towards the goal, turning to face it. Obstacles are ignored: a baseline for
-    open levels and a way to watch the physics, not a solution."""
+def _push(cfg: SimConfig) -> Callable[..., torch.Tensor]:
+    """The hand-written push towards a target point (2, 1, B): each ant walks round the
+    MacGuffin to a spot behind it (on the side away from the target; ants spread along that
+    side), then drives towards the target, turning to face it. Reads the true state. An ant
+    walks straight to where it is going, or through ``route(ant_pos, goal) -> waypoint`` (both
+    (2, A, B)) where one is given."""
     back = cfg.macguffin_size / 2 + cfg.ant_radius + 0.4
 
-    def act(obs: TensorDict, st: State) -> torch.Tensor:
+    def act(st: State, target_pos: torch.Tensor, route=None) -> torch.Tensor:
         m = st.poly_pos[:, 0][:, None]  # (2, 1, B)
-        to_goal = st.level.goal_pos[:, None] - m
-        u = to_goal / torch.linalg.vector_norm(to_goal, dim=0).clamp_min(1e-6)  # (2, 1, B) push direction
+        to_target = target_pos - m
+        u = to_target / torch.linalg.vector_norm(to_target, dim=0).clamp_min(1e-6)  # (2, 1, B) push direction
         n = torch.stack([-u[1], u[0]])  # left of u
         rel = st.ant_pos - m  # (2, A, B)
         along, side = (rel * u).sum(0), (rel * n).sum(0)  # (A, B)
@@ -51,14 +53,90 @@ def scripted_policy(cfg: SimConfig) -> Policy:
         at_back = along < -back + 0.6
         lined_up = at_back & ((side - spread).abs() < 0.8)
         target = torch.where(lined_up, push, torch.where(at_back, behind, around))
-        d = target - st.ant_pos
+        d = (target if route is None else route(st.ant_pos, target)) - st.ant_pos
         d = d / torch.linalg.vector_norm(d, dim=0).clamp_min(1e-6)
         c, s = st.ant_dir  # (A, B)
         fwd, strafe = d[0] * c + d[1] * s, -d[0] * s + d[1] * c
-        face = torch.atan2(-u[0] * s + u[1] * c, u[0] * c + u[1] * s)  # goal direction off the heading
+        face = torch.atan2(-u[0] * s + u[1] * c, u[0] * c + u[1] * s)  # push direction off the heading
         turn = (2 * face).clamp(-1, 1)
         return torch.stack([fwd, strafe, turn], dim=-1).permute(1, 0, 2)  # (B, A, 3)
     return act
+
+
+def scripted_policy(cfg: SimConfig) -> Policy:
+    """A hand-written push, from the true state, straight at the goal (`_push`). Obstacles
+    are ignored: a baseline for open levels and a way to watch the physics, not a solution."""
+    push = _push(cfg)
+    return lambda obs, st: push(st, st.level.goal_pos[:, None])
+
+
+DETOUR_CLEARANCE = 2.0
+"""How far the detour policy keeps the MacGuffin's centre off each barrier's faces (arena
+units): `SimConfig.path_clearance` (1.38) is the least at which a box that does not turn
+clears it; the push turns the box a little, so the route keeps a margin."""
+DETOUR_ANT_CLEARANCE = 0.7
+"""The same for an ant's centre (its radius is 0.5)."""
+
+
+def detour_policy(cfg: SimConfig, clearance: float = DETOUR_CLEARANCE,
+                  ant_clearance: float = DETOUR_ANT_CLEARANCE) -> Policy:
+    """The hand-written push (`_push`) along the shortest route of the MacGuffin's centre
+    round the barriers (`sim.path`, each barrier grown by ``clearance``), from the true
+    state: it pushes towards the route's first waypoint, a corner of a grown barrier or the
+    goal, and each ant walks to its spot round the barriers too (grown by
+    ``ant_clearance``). Cubes are ignored (they move). A reference that knows the level, not
+    a learner: what a team that does take the detour can reach in this world's physics.
+
+    The route graphs of each level are built when its episode starts (a host-side check of
+    the episodes, fine for evaluation; not meant for the compiled step)."""
+    if clearance <= 0 or ant_clearance <= 0:
+        raise ValueError(f"clearance = {clearance} and ant_clearance = {ant_clearance} must be > 0 (arena units "
+                         "off a barrier's faces).")
+    push = _push(cfg)
+    K0 = 1 + cfg.num_cubes
+    graph: dict[str, torch.Tensor] = {}
+
+    def build(lv, worlds: torch.Tensor) -> dict[str, torch.Tensor]:
+        half = lv.poly_local[:, K0:, :, worlds].abs().amax(dim=2)  # (2, M, W): axis-aligned barriers
+        active = lv.poly_active[K0:, worlds]
+        centre = lv.poly_pos[:, K0:, worlds]
+        offset = path.octagons(half, active, clearance)
+        node = path.vertices(centre, offset)
+        node_dist = path.vertex_distances(centre, offset, node, lv.goal_pos[:, worlds], cfg.arena_half, clearance)
+        ant_offset = path.octagons(half, active, ant_clearance)
+        ant_node = path.vertices(centre, ant_offset)
+        ant_pairs = path.vertex_pair_distances(centre, ant_offset, ant_node, cfg.arena_half, ant_clearance)
+        return dict(episode=lv.episode[worlds], centre=centre, offset=offset, node=node, node_dist=node_dist,
+                    ant_offset=ant_offset, ant_node=ant_node, ant_pairs=ant_pairs)
+
+    def act(obs: TensorDict, st: State) -> torch.Tensor:
+        lv = st.level
+        if not graph or graph["episode"].shape != lv.episode.shape:
+            graph.update(build(lv, torch.arange(lv.episode.shape[0], device=lv.episode.device)))
+        else:
+            new = (graph["episode"] != lv.episode).nonzero()[:, 0]
+            if new.numel():
+                for k, v in build(lv, new).items():
+                    graph[k] = graph[k].index_copy(v.dim() - 1, new, v)
+        g = graph
+        way = path.waypoint(st.poly_pos[:, 0], lv.goal_pos, g["centre"], g["offset"], g["node"], g["node_dist"])
+        route = lambda p, t: path.first_hop(p, t, g["centre"], g["ant_offset"], g["ant_node"], g["ant_pairs"])  # noqa: E731
+        return push(st, way[:, None], route)
+    return act
+
+
+REFERENCES = ("scripted", "detour", "random")
+"""The policies that play without a checkpoint (`hive.py eval --policy`, `replay --policy`)."""
+
+
+def reference_policy(name: str, cfg: SimConfig, seed: int = 0) -> Policy:
+    """One of REFERENCES by name: the straight push, the push round the barriers, or random
+    actions from a generator of ``seed``."""
+    if name not in REFERENCES:
+        raise ValueError(f"policy = {name!r} is not one of {', '.join(REFERENCES)}.")
+    if name == "random":
+        return random_policy(seed)
+    return scripted_policy(cfg) if name == "scripted" else detour_policy(cfg)
 
 
 ACTIONS = ("mean", "expected", "sample")

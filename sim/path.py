@@ -58,7 +58,8 @@ def blocked(a: Tensor, b: Tensor, centre: Tensor, offset: Tensor) -> Tensor:
 
     Args:
         a, b: segment ends, broadcastable to (2, ..., B).
-        centre: octagon centres (2, M, B); offset: (M, 8, B) from `octagons`.
+        centre: octagon centres (2, M, B); offset: (M, 8, B) from `octagons`, or per segment
+            (M, 8, ..., B) with the segments' axes (`_seen_from`).
 
     Returns:
         Shape: (..., B), bool.
@@ -68,7 +69,7 @@ def blocked(a: Tensor, b: Tensor, centre: Tensor, offset: Tensor) -> Tensor:
     one = [1] * extra
     n = _normals(offset).reshape(2, 1, SIDES, *one, 1)
     c = centre.reshape(2, M, 1, *one, B)
-    o = offset.reshape(M, SIDES, *one, B)
+    o = offset.reshape(M, SIDES, *one, B) if offset.dim() == 3 else offset  # per segment: (M, 8, ..., B)
     a, b = a[:, None, None], b[:, None, None]  # (2, 1, 1, ..., B)
     num = o - (n * (a - c)).sum(0)  # >= 0 where a is inside plane k
     den = (n * (b - a)).sum(0)  # < 0 where the segment runs into the octagon across plane k
@@ -100,6 +101,19 @@ def vertices(centre: Tensor, offset: Tensor) -> Tensor:
     return (torch.stack([x, y]) + centre[:, :, None]).reshape(2, SIDES * M, B)
 
 
+def _edges(centre: Tensor, offset: Tensor, node: Tensor, arena_half: float, clearance: float) -> tuple[Tensor, Tensor]:
+    """Which vertices are usable (in an active slot, inside the arena's free area and outside
+    every other octagon), and the graph's edge lengths (FAR where two vertices do not see each
+    other or one is unusable). Shapes: (N, B) and (N, N, B)."""
+    slot_ok = (offset[:, 0] > 0).repeat_interleave(SIDES, dim=0)  # (N, B)
+    inside_arena = (node.abs() <= arena_half - clearance).all(dim=0)
+    inside_other = blocked(node, node, centre, offset)  # a zero-length segment: the point itself
+    ok = slot_ok & inside_arena & ~inside_other
+    pair_ok = ok[:, None] & ok[None] & ~blocked(node[:, :, None], node[:, None], centre, offset)  # (N, N, B)
+    edge = torch.where(pair_ok, torch.linalg.vector_norm(node[:, :, None] - node[:, None], dim=0), FAR)
+    return ok, edge
+
+
 def vertex_distances(centre: Tensor, offset: Tensor, node: Tensor, goal: Tensor, arena_half: float,
                      clearance: float) -> Tensor:
     """Each vertex's shortest-path distance to the goal; FAR where there is none (an unused
@@ -112,18 +126,58 @@ def vertex_distances(centre: Tensor, offset: Tensor, node: Tensor, goal: Tensor,
         Shape: (N, B).
     """
     N = node.shape[1]
-    slot_ok = (offset[:, 0] > 0).repeat_interleave(SIDES, dim=0)  # (N, B)
-    inside_arena = (node.abs() <= arena_half - clearance).all(dim=0)
-    inside_other = blocked(node, node, centre, offset)  # a zero-length segment: the point itself
-    ok = slot_ok & inside_arena & ~inside_other
-    length = lambda u, v: torch.linalg.vector_norm(u - v, dim=0)  # noqa: E731
-    to_goal = torch.where(ok & ~blocked(node, goal[:, None], centre, offset), length(node, goal[:, None]), FAR)
-    pair_ok = ok[:, None] & ok[None] & ~blocked(node[:, :, None], node[:, None], centre, offset)  # (N, N, B)
-    edge = torch.where(pair_ok, length(node[:, :, None], node[:, None]), FAR)
+    ok, edge = _edges(centre, offset, node, arena_half, clearance)
+    to_goal = torch.where(ok & ~blocked(node, goal[:, None], centre, offset),
+                          torch.linalg.vector_norm(node - goal[:, None], dim=0), FAR)
     dist = to_goal
     for _ in range(max(N - 1, 0)):  # Bellman-Ford; a fixed count of rounds
         dist = torch.minimum(dist, (edge + dist[None]).amin(dim=1))
     return dist.clamp_max(FAR)
+
+
+def vertex_pair_distances(centre: Tensor, offset: Tensor, node: Tensor, arena_half: float,
+                          clearance: float) -> Tensor:
+    """Shortest-path distances between every two vertices (Floyd-Warshall over the visibility
+    graph); 0 from a vertex to itself, FAR where there is no path or a vertex is unusable.
+
+    Args:
+        centre: (2, M, B); offset: (M, 8, B); node: (2, N, B).
+
+    Returns:
+        Shape: (N, N, B).
+    """
+    N = node.shape[1]
+    ok, dist = _edges(centre, offset, node, arena_half, clearance)
+    eye = torch.eye(N, dtype=torch.bool, device=node.device)[..., None]
+    dist = torch.where(eye & ok[None], 0.0, dist)
+    for k in range(N):  # a fixed count of rounds
+        dist = torch.minimum(dist, dist[:, k:k + 1] + dist[k:k + 1])
+    return dist.clamp_max(FAR)
+
+
+def _seen_from(p: Tensor, centre: Tensor, offset: Tensor) -> Tensor:
+    """The octagons as seen from points p (2, ..., B): the solver can press a centre a little
+    into an octagon, and seen from there that octagon shrinks until p is on its boundary, so
+    a route leaves from where p is. Shape: (M, 8, ..., B), for `blocked`."""
+    M, B = offset.shape[0], offset.shape[-1]
+    one = [1] * (p.dim() - 2)
+    n = _normals(offset).reshape(2, 1, SIDES, *one, 1)
+    o = offset.reshape(M, SIDES, *one, B)
+    depth = (o - (n * (p[:, None, None] - centre.reshape(2, M, 1, *one, B))).sum(0)).amin(dim=1)  # (M, ..., B)
+    inside = (depth > 0) & (o[:, 0] > 0)
+    return o - torch.where(inside, depth + 2 * EPS, 0.0)[:, None]
+
+
+def _routes(p: Tensor, goal: Tensor, centre: Tensor, offset: Tensor, node: Tensor,
+            node_dist: Tensor) -> tuple[Tensor, Tensor]:
+    """The two kinds of route from p: straight to the goal (FAR where an octagon is in the
+    way) and via each vertex (FAR where p cannot see it). Shapes: (B,) and (N, B)."""
+    straight = torch.linalg.vector_norm(p - goal, dim=0)
+    offset = _seen_from(p, centre, offset)  # (M, 8, B)
+    direct = torch.where(blocked(p, goal, centre, offset), FAR, straight)
+    via = torch.linalg.vector_norm(p[:, None] - node, dim=0) + node_dist  # (N, B)
+    via = torch.where(blocked(p[:, None], node, centre, offset), FAR, via)
+    return direct, via
 
 
 def distance(p: Tensor, goal: Tensor, centre: Tensor, offset: Tensor, node: Tensor, node_dist: Tensor) -> Tensor:
@@ -140,13 +194,54 @@ def distance(p: Tensor, goal: Tensor, centre: Tensor, offset: Tensor, node: Tens
     straight = torch.linalg.vector_norm(p - goal, dim=0)
     if node.shape[1] == 0:  # a world without barrier slots (a static shape, not data)
         return straight
-    # The solver can press the centre a little into an octagon: seen from p, that octagon
-    # shrinks until p is on its boundary, so the path leaves from where p is.
-    depth = (offset - (_normals(offset)[:, None, :, None] * (p[:, None] - centre)[:, :, None]).sum(0)).amin(dim=1)  # (M, B)
-    inside = (depth > 0) & (offset[:, 0] > 0)
-    offset = offset - torch.where(inside, depth + 2 * EPS, 0.0)[:, None]
-    best = torch.where(blocked(p, goal, centre, offset), FAR, straight)
-    via = torch.linalg.vector_norm(p[:, None] - node, dim=0) + node_dist  # (N, B)
-    via = torch.where(blocked(p[:, None], node, centre, offset), FAR, via)
-    best = torch.minimum(best, via.amin(dim=0))
+    direct, via = _routes(p, goal, centre, offset, node, node_dist)
+    best = torch.minimum(direct, via.amin(dim=0))
     return torch.where(best >= FAR, straight, best)
+
+
+def waypoint(p: Tensor, goal: Tensor, centre: Tensor, offset: Tensor, node: Tensor, node_dist: Tensor) -> Tensor:
+    """Where the shortest path from p heads first: the goal where p sees it past every
+    octagon, else the vertex of the shortest route via a visible vertex (the goal where no
+    path is found). For the detour policy of `eval.policies`.
+
+    Args: as `distance`.
+
+    Returns:
+        Shape: (2, B).
+    """
+    if node.shape[1] == 0:
+        return goal
+    direct, via = _routes(p, goal, centre, offset, node, node_dist)
+    best, k = via.min(dim=0)  # (B,)
+    first = node.gather(1, k[None, None].expand(2, 1, -1))[:, 0]  # (2, B)
+    take_vertex = (best < direct) & (best < FAR)
+    return torch.where(take_vertex, first, goal)
+
+
+def first_hop(p: Tensor, target: Tensor, centre: Tensor, offset: Tensor, node: Tensor, pair_dist: Tensor) -> Tensor:
+    """Where the shortest route from each point to its own target heads first: the target
+    where p sees it past every octagon, else the first vertex of the shortest route through
+    the graph; the target where no route is found. For the detour policy's ants.
+
+    Args:
+        p, target: Shape: (2, A, B).
+        centre: (2, M, B); offset: (M, 8, B); node: (2, N, B); pair_dist: (N, N, B) from
+            `vertex_pair_distances`.
+
+    Returns:
+        Shape: (2, A, B).
+    """
+    if node.shape[1] == 0:
+        return target
+    seen = _seen_from(p, centre, offset)  # (M, 8, A, B)
+    direct = torch.where(blocked(p, target, centre, seen), FAR, torch.linalg.vector_norm(p - target, dim=0))  # (A, B)
+    # last leg, vertex j -> target (the target may sit pressed into an octagon too)
+    at_target = _seen_from(target, centre, offset)[:, :, :, None]  # (M, 8, A, 1, B)
+    last = torch.where(blocked(node[:, None], target[:, :, None], centre, at_target), FAR,
+                       torch.linalg.vector_norm(node[:, None] - target[:, :, None], dim=0))  # (A, N, B)
+    rest = (pair_dist[None] + last[:, None]).amin(dim=2)  # (A, N, B): vertex i -> ... -> target
+    first = torch.where(blocked(p[:, :, None], node[:, None], centre, seen[:, :, :, None]), FAR,
+                        torch.linalg.vector_norm(p[:, :, None] - node[:, None], dim=0))  # (A, N, B)
+    best, k = (first + rest).min(dim=1)  # (A, B)
+    hop = node.gather(1, k[None].expand(2, -1, -1))  # (2, A, B)
+    return torch.where((best < direct) & (best < FAR), hop, target)

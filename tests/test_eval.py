@@ -4,6 +4,7 @@ import json
 
 import pytest
 import torch
+from tensordict import TensorDict
 
 import hive
 from eval.protocol import EVAL_SEED_BASE, Episodes, eval_level_seed, summarize
@@ -263,3 +264,22 @@ def test_ant_mass_with_ant_force_gives_more_push_at_the_trained_speed(ckpts, cap
     assert (summary["ant_force"], summary["ant_mass"]) == (160.0, 0.32)
     assert hive.main(["eval", "--ckpt", ckpts["hive"], *FAST, "--ant-mass", "0"]) == 2
     assert "SimConfig.ant_mass = 0.0 is invalid: it must be a finite number > 0." in capsys.readouterr().err
+
+
+def test_reference_policies_by_name_and_a_bad_name_refused():
+    """`hive.py eval --policy` names: the detour plays the straight push where nothing stands in
+    the way (same actions on an open floor), random is seeded, anything else is refused."""
+    from eval.policies import reference_policy
+    from sim.scene import make_scene
+
+    cfg = SimConfig(num_ants=3, num_cubes=0, max_barriers=1)
+    st = make_scene(cfg, ants=[(-8.0, -2.0, 0.0), (3.0, 4.0, 1.0), (0.0, -5.0, 2.0)], boxes={0: (0.0, 0.0, 0.3, 3, 3)},
+                    goal=(12.0, 3.0))
+    obs = TensorDict({"mask": st.ant_active.T}, batch_size=[1])
+    straight, detour = (reference_policy(n, cfg)(obs, st) for n in ("scripted", "detour"))
+    assert straight.shape == (1, 3, 3)
+    torch.testing.assert_close(detour, straight)
+    r1, r2 = (reference_policy("random", cfg, seed=4)(obs, st) for _ in range(2))
+    assert torch.equal(r1, r2) and r1.abs().max() <= 1
+    with pytest.raises(ValueError, match="not one of scripted, detour, random"):
+        reference_policy("checkpoint", cfg)

@@ -119,6 +119,55 @@ def test_path_worlds_step_with_finite_rewards_and_evaluation_uses_the_straight_l
     assert evaluation_config(CFG, 5, 5).progress_distance == "straight"
 
 
+def _graph(lv, clearance=C):
+    offset = path.octagons(lv.poly_local[:, BAR:BAR + 1].abs().amax(dim=2), lv.poly_active[BAR:BAR + 1], clearance)
+    centre = lv.poly_pos[:, BAR:BAR + 1]
+    return centre, offset, path.vertices(centre, offset)
+
+
+def test_the_waypoint_is_the_nearer_end_of_a_wall_in_the_way_and_the_goal_otherwise():
+    st = _scene((1.0, 3.0, 0.0, 0.5, 10.0))  # the wall of the first test: the short way passes below
+    lv = st.level
+    w, lo = 0.25 + C * (math.sqrt(2) - 1), -2.0 - C
+    way = path.waypoint(lv.poly_pos[:, 0], lv.goal_pos, lv.path_centre, lv.path_offset, lv.path_node, lv.path_node_dist)
+    assert way[:, 0].tolist() == pytest.approx([1.0 - w, lo], abs=0.01)
+    # past the wall's end, on the goal's side of it: straight to the goal
+    p = torch.tensor([[4.0], [-6.0]])
+    way = path.waypoint(p, lv.goal_pos, lv.path_centre, lv.path_offset, lv.path_node, lv.path_node_dist)
+    assert way[:, 0].tolist() == pytest.approx([10.0, 0.0])
+
+
+def test_vertex_pair_distances_agree_with_the_distances_to_the_goal():
+    # On random levels: symmetric, 0 on the diagonal of usable vertices, and each vertex's
+    # distance to the goal is its best pair distance plus a last straight leg (two algorithms).
+    world = torch.arange(64)
+    lv = levels.generate(CFG, world, torch.zeros_like(world))
+    centre, offset, node = lv.path_centre, lv.path_offset, lv.path_node
+    D = path.vertex_pair_distances(centre, offset, node, CFG.arena_half, C)
+    torch.testing.assert_close(D, D.transpose(0, 1))
+    usable = torch.diagonal(D).T == 0  # (N, B)
+    assert usable.any() and torch.all(torch.diagonal(D).T[~usable] == path.FAR)
+    leg = torch.linalg.vector_norm(node - lv.goal_pos[:, None], dim=0)
+    leg = torch.where(path.blocked(node, lv.goal_pos[:, None], centre, offset) | ~usable, path.FAR, leg)
+    via = (D + leg[None]).amin(dim=1).clamp_max(path.FAR)
+    torch.testing.assert_close(via, lv.path_node_dist, atol=1e-3, rtol=0)
+
+
+def test_an_ant_behind_a_wall_heads_for_its_nearer_end_and_a_clear_one_goes_straight():
+    st = _scene((1.0, 3.0, 0.0, 0.5, 10.0))  # the wall x = 1, y from -2 to 8
+    c = 0.7
+    centre, offset, node = _graph(st.level, c)
+    D = path.vertex_pair_distances(centre, offset, node, CFG.arena_half, c)
+    p = torch.tensor([[-3.0, -3.0], [6.0, -6.0]])[:, :, None]  # (2, A = 2, B = 1): behind the wall, and below it
+    target = torch.tensor([[5.0, 5.0], [6.0, -6.0]])[:, :, None]
+    hop = path.first_hop(p, target, centre, offset, node, D)
+    # ant 0 sees the wall's top end nearer (y = 8 is 2 above it, the bottom 8 below): the grown
+    # wall's top-left corner vertex, on the ant's side
+    w = 0.25 + c * (math.sqrt(2) - 1)
+    assert hop[:, 0, 0].tolist() == pytest.approx([1.0 - w, 8.0 + c], abs=0.01)
+    assert hop[:, 1, 0].tolist() == pytest.approx([5.0, -6.0])  # nothing in the way
+
+
 def test_bad_settings_are_refused():
     with pytest.raises(ConfigError, match="progress_distance"):
         SimConfig(progress_distance="geodesic")

@@ -42,6 +42,27 @@ def test_scripted_team_carries_the_macguffin_to_the_goal():
     assert bool(out.terminated[0]) and t < 300  # reached the goal, well before the time-out
 
 
+def test_the_detour_reference_carries_the_macguffin_round_a_wall_the_straight_push_meets():
+    """A wall across the MacGuffin's straight line to the goal: the straight push drives it into
+    the wall and stays there; the detour pushes it round the wall's nearer end to the goal."""
+    from eval.policies import detour_policy
+
+    cfg = SimConfig(num_ants=5, num_cubes=0, max_barriers=1, max_steps=400)
+    ends = {}
+    for name, policy in (("straight", scripted_policy(cfg)), ("detour", detour_policy(cfg))):
+        sim = Sim(cfg, 1)
+        sim.set_state(make_scene(cfg, ants=[(-10.0, -4.0 + 2 * i, 0.0) for i in range(5)],
+                                 boxes={0: (-6.0, 0.0, 0.0, 3, 3), 1: (0.0, 2.0, 0.0, 0.5, 16.0)}, goal=(8.0, 0.0)))
+        for t in range(cfg.max_steps - 1):  # stop before the time-out, which would reset the world
+            x = sim.state.poly_pos[0, 0, 0].item()  # the MacGuffin's x before this step
+            out = sim.step(policy(TensorDict({"ants": sim.obs, "mask": sim.active}, batch_size=[1]), sim.state))
+            if out.done[0]:
+                break
+        ends[name] = (bool(out.terminated[0]), t, x)
+    assert ends["detour"][0] and ends["detour"][1] < 300, ends  # reached the goal, well before the time-out
+    assert not ends["straight"][0] and ends["straight"][2] < 0, ends  # held on the wall's near side (x < 0)
+
+
 def test_replay_file_holds_every_entity_once_per_step(tmp_path):
     cfg = QUICK.replace(num_ants=3)
     r = record_replay(cfg, scripted_policy(cfg), tmp_path / "e.rrd", episodes=2, rays=True, strip=tmp_path / "s.png",
