@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 eval-references train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -357,6 +357,16 @@ eval-actions: $(STAMP)
 				|| { rm -f $$out.json.tmp; exit 1; }; \
 		done; done; \
 	done
+
+# The references that play without learning, on the protocol's levels: the straight push and
+# the detour (the same push along the shortest route round the barriers, reading the level), at
+# 5 and 8 ants (README, "What the world allows").
+eval-references: $(STAMP)
+	@mkdir -p results/eval
+	@for p in scripted detour; do for a in 5 8; do out=results/eval/$${p}_ants$${a}; echo "$$p, $$a ants -> $$out.json"; \
+		$(PY) hive.py eval --policy $$p --ants $$a --episodes 1000 --seed 5 --json --out $${out}_episodes.jsonl \
+			> $$out.json.tmp && mv $$out.json.tmp $$out.json || { rm -f $$out.json.tmp; exit 1; }; \
+	done; done
 
 # Copy a run's checkpoint and metrics into results/runs/RUN/ (to commit, so a fresh clone
 # continues it); `publish` also ships it as results/checkpoints/RUN.pt (what `make table` reads),
