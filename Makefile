@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 eval-references train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control eval-references train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -253,6 +253,30 @@ train-hive-2ep-discrete-nopool-seed2: PRECISION = --no-bf16
 train-hive-2ep-discrete-nopool-seed2: SEED = 2
 train-hive-2ep-discrete-nopool-seed2: $(STAMP)
 	$(call train_run,hive-2ep-discrete-nopool-seed2,--model hive --pooling none --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001)
+
+# The best recipe (train-hive-2ep-discrete) guided by the detour reference: after each PPO update,
+# one pass of imitation of the detour's actions in the states where the MacGuffin's route bends
+# round a barrier, its step size falling from 1e-3 to 0 between 50% and 80% of the 120 minutes
+# (ppo.guide; README, "Guided by the detour").
+train-hive-2ep-discrete-guided: ITERS = 12000
+train-hive-2ep-discrete-guided: PRECISION = --no-bf16
+train-hive-2ep-discrete-guided: $(STAMP)
+	$(call train_run,hive-2ep-discrete-guided,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001 --guide.teacher detour)
+
+# Fine-tuning the best model's final weights for 30 minutes on the paper's levels, guided by the
+# detour at a tenth of the step size above (ft-guided; ft-guided-move imitates the teacher's move
+# and not its turn), and the same without the guide (ft-control): whether imitation teaches a
+# trained team the detour (README, "Guided by the detour").
+FT_FLAGS = --init-from results/runs/hive-2ep-discrete/latest.pt --model hive --action-dist discrete --width 64 \
+	--no-bf16 --ppo.epochs 2 --ppo.entropy-coef 0.001 --ants 5 --worlds 512 --iterations 12000 --seed 3 --max-minutes 30
+train-ft-guided: $(STAMP)
+	$(PY) hive.py train --run ft-guided $(FT_FLAGS) --guide.teacher detour --guide.learning-rate 1e-4 \
+		$$([ -f logs/ft-guided/latest.pt ] && echo --resume)
+train-ft-guided-move: $(STAMP)
+	$(PY) hive.py train --run ft-guided-move $(FT_FLAGS) --guide.teacher detour --guide.learning-rate 1e-4 \
+		--guide.imitate move $$([ -f logs/ft-guided-move/latest.pt ] && echo --resume)
+train-ft-control: $(STAMP)
+	$(PY) hive.py train --run ft-control $(FT_FLAGS) $$([ -f logs/ft-control/latest.pt ] && echo --resume)
 
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)

@@ -78,51 +78,85 @@ DETOUR_ANT_CLEARANCE = 0.7
 """The same for an ant's centre (its radius is 0.5)."""
 
 
-def detour_policy(cfg: SimConfig, clearance: float = DETOUR_CLEARANCE,
-                  ant_clearance: float = DETOUR_ANT_CLEARANCE) -> Policy:
+class Detour:
     """The hand-written push (`_push`) along the shortest route of the MacGuffin's centre
     round the barriers (`sim.path`, each barrier grown by ``clearance``), from the true
     state: it pushes towards the route's first waypoint, a corner of a grown barrier or the
     goal, and each ant walks to its spot round the barriers too (grown by
     ``ant_clearance``). Cubes are ignored (they move). A reference that knows the level, not
-    a learner: what a team that does take the detour can reach in this world's physics.
+    a learner: what a team that does take the detour can reach in this world's physics; and
+    the teacher of guided training (`ppo.guide`).
 
-    The route graphs of each level are built when its episode starts (a host-side check of
-    the episodes, fine for evaluation; not meant for the compiled step)."""
-    if clearance <= 0 or ant_clearance <= 0:
-        raise ValueError(f"clearance = {clearance} and ant_clearance = {ant_clearance} must be > 0 (arena units "
-                         "off a barrier's faces).")
-    push = _push(cfg)
-    K0 = 1 + cfg.num_cubes
-    graph: dict[str, torch.Tensor] = {}
+    Call it as a Policy, or `refresh(level)` then `steer(state)`. The route graphs of each
+    level are built by `refresh` when a world's level changes (a host-side check of the
+    levels, outside any compiled step); `steer` is pure tensor work on them, compiled with
+    ``compile`` (about 15 s the first time on 2 cores; then 5.4 against 18.3 ms per step at
+    512 worlds, one-off).
+    """
 
-    def build(lv, worlds: torch.Tensor) -> dict[str, torch.Tensor]:
+    def __init__(self, cfg: SimConfig, clearance: float = DETOUR_CLEARANCE,
+                 ant_clearance: float = DETOUR_ANT_CLEARANCE, compile: bool = False) -> None:
+        if clearance <= 0 or ant_clearance <= 0:
+            raise ValueError(f"clearance = {clearance} and ant_clearance = {ant_clearance} must be > 0 (arena "
+                             "units off a barrier's faces).")
+        self.cfg, self.clearance, self.ant_clearance = cfg, clearance, ant_clearance
+        self._push = _push(cfg)
+        self.graph: dict[str, torch.Tensor] = {}
+        self._steer = torch.compile(self._steer_eager, dynamic=False) if compile else self._steer_eager
+
+    def _key(self, lv) -> torch.Tensor:
+        """What identifies a world's level: its episode, goal and barrier centres. The episode
+        alone does not: `Sim.reset` starts every world at episode 0 again, on new levels where
+        the curriculum has moved. Shape: (K, B)."""
+        K0 = 1 + self.cfg.num_cubes
+        return torch.cat([lv.episode[None].to(lv.goal_pos.dtype), lv.goal_pos, lv.poly_pos[:, K0:].flatten(0, 1)])
+
+    def _build(self, lv, worlds: torch.Tensor) -> dict[str, torch.Tensor]:
+        cfg, K0 = self.cfg, 1 + self.cfg.num_cubes
         half = lv.poly_local[:, K0:, :, worlds].abs().amax(dim=2)  # (2, M, W): axis-aligned barriers
         active = lv.poly_active[K0:, worlds]
         centre = lv.poly_pos[:, K0:, worlds]
-        offset = path.octagons(half, active, clearance)
+        offset = path.octagons(half, active, self.clearance)
         node = path.vertices(centre, offset)
-        node_dist = path.vertex_distances(centre, offset, node, lv.goal_pos[:, worlds], cfg.arena_half, clearance)
-        ant_offset = path.octagons(half, active, ant_clearance)
+        node_dist = path.vertex_distances(centre, offset, node, lv.goal_pos[:, worlds], cfg.arena_half, self.clearance)
+        ant_offset = path.octagons(half, active, self.ant_clearance)
         ant_node = path.vertices(centre, ant_offset)
-        ant_pairs = path.vertex_pair_distances(centre, ant_offset, ant_node, cfg.arena_half, ant_clearance)
-        return dict(episode=lv.episode[worlds], centre=centre, offset=offset, node=node, node_dist=node_dist,
+        ant_pairs = path.vertex_pair_distances(centre, ant_offset, ant_node, cfg.arena_half, self.ant_clearance)
+        return dict(key=self._key(lv)[:, worlds], centre=centre, offset=offset, node=node, node_dist=node_dist,
                     ant_offset=ant_offset, ant_node=ant_node, ant_pairs=ant_pairs)
 
-    def act(obs: TensorDict, st: State) -> torch.Tensor:
-        lv = st.level
-        if not graph or graph["episode"].shape != lv.episode.shape:
-            graph.update(build(lv, torch.arange(lv.episode.shape[0], device=lv.episode.device)))
-        else:
-            new = (graph["episode"] != lv.episode).nonzero()[:, 0]
-            if new.numel():
-                for k, v in build(lv, new).items():
-                    graph[k] = graph[k].index_copy(v.dim() - 1, new, v)
-        g = graph
-        way = path.waypoint(st.poly_pos[:, 0], lv.goal_pos, g["centre"], g["offset"], g["node"], g["node_dist"])
+    def refresh(self, lv) -> None:
+        """Build the route graphs of the worlds whose level changed since the last call (all
+        of them the first time, or when the batch size changes)."""
+        g = self.graph
+        if not g or g["key"].shape[-1] != lv.episode.shape[0]:
+            g.update(self._build(lv, torch.arange(lv.episode.shape[0], device=lv.episode.device)))
+            return
+        new = (g["key"] != self._key(lv)).any(dim=0).nonzero()[:, 0]
+        if new.numel():
+            for k, v in self._build(lv, new).items():
+                g[k] = g[k].index_copy(v.dim() - 1, new, v)
+
+    def _steer_eager(self, st: State, g: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        goal = st.level.goal_pos
+        way = path.waypoint(st.poly_pos[:, 0], goal, g["centre"], g["offset"], g["node"], g["node_dist"])
         route = lambda p, t: path.first_hop(p, t, g["centre"], g["ant_offset"], g["ant_node"], g["ant_pairs"])  # noqa: E731
-        return push(st, way[:, None], route)
-    return act
+        return self._push(st, way[:, None], route), (way != goal).any(dim=0)
+
+    def steer(self, st: State) -> tuple[torch.Tensor, torch.Tensor]:
+        """(actions (B, A, 3), bends (B,) bool: whether the route's first leg heads for a
+        barrier's corner rather than the goal), on the graphs of the last `refresh`."""
+        return self._steer(st, self.graph)
+
+    def __call__(self, obs: TensorDict, st: State) -> torch.Tensor:
+        self.refresh(st.level)
+        return self.steer(st)[0]
+
+
+def detour_policy(cfg: SimConfig, clearance: float = DETOUR_CLEARANCE,
+                  ant_clearance: float = DETOUR_ANT_CLEARANCE) -> Policy:
+    """The push round the barriers (`Detour`), as a Policy."""
+    return Detour(cfg, clearance, ant_clearance)
 
 
 REFERENCES = ("scripted", "detour", "random")

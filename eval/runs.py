@@ -51,6 +51,8 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "progress_distance": cfg.get("sim", {}).get("progress_distance"),
         "blocking_barrier": cfg.get("sim", {}).get("blocking_barrier"),
         "lidar_range": cfg.get("sim", {}).get("lidar_range"),
+        "guide": cfg.get("guide"),
+        "init_from": (cfg.get("init_from") or {}).get("path"),
         "steps_per_env": cfg.get("ppo", {}).get("steps_per_env"),
         "iterations": end["iteration"] + 1,
         "planned_iterations": cfg.get("iterations"),
@@ -97,6 +99,12 @@ def runs_markdown(summaries: list[dict]) -> str:
             model += f", blocking barrier {s['blocking_barrier']:g}"
         if s.get("lidar_range") not in (None, SimConfig.lidar_range):
             model += f", LiDAR range {s['lidar_range']:g}"
+        guide = s.get("guide") or {}
+        if guide.get("teacher", "none") != "none":
+            what = " (move)" if guide.get("imitate") == "move" else ""
+            model += f", guided by the {guide['teacher']}{what} at {guide['learning_rate']:g}"
+        if s.get("init_from"):
+            model += f", from {Path(s['init_from']).parent.name or s['init_from']}"
         its = f"{s['iterations']:,}" + (f" / {s['planned_iterations']:,}" if s["planned_iterations"] else "")
         full = "never" if s["full_levels_at_env_steps"] is None else f"{s['full_levels_at_env_steps'] / 1e6:.1f}M"
         batch = "-" if s.get("worlds") is None else f"{s['worlds']} x {s['steps_per_env']}"

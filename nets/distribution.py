@@ -101,6 +101,14 @@ class AntGaussian(Distribution):
         per_ant = (-0.5 * z * z - self._std.log() - _LOG_SQRT_2PI).sum(-1)  # (..., A)
         return (per_ant * self._mask).sum(-1)
 
+    def move_log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+        """Log-density of the actions' move (forward, strafe), the turn left out, summed over
+        the active ants. Shape: (...)."""
+        x = outputs.float().view_as(self._mean)[..., :2]
+        z = (x - self._mean[..., :2]) / self._std[:2]
+        per_ant = (-0.5 * z * z - self._std[:2].log() - _LOG_SQRT_2PI).sum(-1)  # (..., A)
+        return (per_ant * self._mask).sum(-1)
+
     def kl_divergence(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> torch.Tensor:
         """KL(old || new) summed over dimensions and the active ants (old mask). Shape: (...)."""
         mu0, s0, mask = old_params
@@ -260,13 +268,23 @@ class AntCategorical(Distribution):
         batch-first, as rsl-rl's storage keeps them."""
         return self._lpt.movedim(0, -1).flatten(-2), self._mask
 
-    def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
-        """Log-probability of executed actions, summed over the active ants. Shape: (...)."""
+    def _log_prob_parts(self, outputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per ant, the log-probability of the executed move (amount, and angle where the
+        amount is not 0) and of the turn. Shapes: (..., A) each."""
         amount, angle, turn = self.encode(outputs)
         la, lg, lt = self._groups(self._lpt)
         pick = lambda lp, i: lp.gather(0, i.unsqueeze(0)).squeeze(0)  # noqa: E731
-        per_ant = pick(la, amount) + torch.where(amount > 0, pick(lg, angle), 0.0) + pick(lt, turn)  # (..., A)
-        return (per_ant * self._mask).sum(-1)
+        return pick(la, amount) + torch.where(amount > 0, pick(lg, angle), 0.0), pick(lt, turn)
+
+    def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+        """Log-probability of executed actions, summed over the active ants. Shape: (...)."""
+        move, turn = self._log_prob_parts(outputs)
+        return ((move + turn) * self._mask).sum(-1)
+
+    def move_log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+        """Log-probability of the actions' move (amount and angle), the turn left out, summed
+        over the active ants. Shape: (...)."""
+        return (self._log_prob_parts(outputs)[0] * self._mask).sum(-1)
 
     def kl_divergence(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> torch.Tensor:
         """KL(old || new) of the three categoricals, summed over the active ants (old mask). Shape: (...)."""

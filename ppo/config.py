@@ -61,14 +61,18 @@ class PPOConfig:
         return asdict(self)
 
 
-def runner_dict(model: ModelConfig, ppo: PPOConfig, run_name: str, compile_networks: bool = False) -> dict:
+def runner_dict(model: ModelConfig, ppo: PPOConfig, run_name: str, compile_networks: bool = False,
+                imitation: dict | None = None) -> dict:
     """A fresh rsl-rl OnPolicyRunner config (rsl-rl mutates the dict it is given).
 
     Args:
         compile_networks: torch.compile the actor and critic (rsl-rl's torch_compile_mode
             'default'); a speed choice, not a hyperparameter, so it is not stored in checkpoints.
+        imitation: None for rsl-rl's PPO; else `ppo.guide.GuidedPPO` (PPO plus an imitation
+            step) with these arguments (imitation_minibatches, imitate).
     """
     actor, critic = model.actor_critic()
+    guided = {} if imitation is None else {"class_name": "ppo.guide:GuidedPPO", **imitation}
     return {
         "num_steps_per_env": ppo.steps_per_env,
         "save_interval": ppo.save_interval,
@@ -95,5 +99,6 @@ def runner_dict(model: ModelConfig, ppo: PPOConfig, run_name: str, compile_netwo
             "use_clipped_value_loss": True,
             "normalize_advantage_per_mini_batch": False,
             "use_mixed_precision": model.bf16,
+            **guided,
         },
     }

@@ -7,6 +7,7 @@ end, ``latest.pt`` (the newest of them), ``config.json`` and ``command.txt``.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -27,6 +28,7 @@ from ppo.checkpoint import FORMAT, CheckpointError, configs, load_checkpoint, sa
 from ppo.config import PPOConfig, runner_dict
 from ppo.curriculum import Curriculum, CurriculumConfig
 from ppo.ema import WeightEMA
+from ppo.guide import GuideConfig, GuidedEnv
 from sim.config import ConfigError, SimConfig
 from sim.env import HiveEnv
 
@@ -74,6 +76,11 @@ class TrainArgs:
     """Where run folders go."""
     resume: bool = False
     """Continue the run from its latest.pt (configs come from the checkpoint)."""
+    init_from: str | None = None
+    """Start a new run from this checkpoint's actor and critic weights (a fine-tuning run: its
+    own configs, PPO and imitation settings, a fresh optimizer, counters from 0); the model
+    flags must match the checkpoint's. Ignored with --resume (the run goes on from its own
+    checkpoint). None: random weights."""
     resume_bf16: bool | None = None
     """With --resume: switch bf16 autocast on (True) or off (False) from here on, instead of
     the checkpoint's setting (None). A speed choice like --compile-networks: bf16 pays only
@@ -88,6 +95,9 @@ class TrainArgs:
     """PPO settings."""
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     """Level curriculum (off by default: --curriculum.start 1; see ppo.curriculum)."""
+    guide: GuideConfig = field(default_factory=GuideConfig)
+    """Imitation of a teacher after each PPO update (off by default: --guide.teacher none;
+    see ppo.guide). A resumed run keeps its checkpoint's."""
     sim: SimConfig = field(default_factory=SimConfig)
     """World configuration (--ants sets its num_ants / min_active_ants)."""
 
@@ -132,7 +142,10 @@ class HiveRunner(OnPolicyRunner):
         self.env_steps, self.wall_s = env_steps, wall_s
         self.max_wall_s, self.iterations = max_wall_s, iterations
         model, ppo = ModelConfig(**info["model"]), PPOConfig(**info["ppo"])
-        super().__init__(env, runner_dict(model, ppo, info["run"], compile_networks),
+        self.guide = guide_config(info)
+        guided = (None if self.guide.teacher == "none"
+                  else {"imitation_minibatches": self.guide.minibatches, "imitate": self.guide.imitate})
+        super().__init__(env, runner_dict(model, ppo, info["run"], compile_networks, guided),
                          log_dir=str(run_dir) if run_dir else None, device=device)
         self.run_dir = run_dir
         self.stop_requested = self.out_of_time = False
@@ -159,10 +172,7 @@ class HiveRunner(OnPolicyRunner):
         final = self.info.get("anneal_std")
         if final is None:
             return None
-        progress = (it + 1) / self.iterations if self.iterations else 0.0
-        if self.max_wall_s:
-            progress = max(progress, self.wall_s / self.max_wall_s)
-        cap = std_cap(progress, self.info["model"]["max_std"], final, tuple(self.info["anneal_window"]))
+        cap = std_cap(self._progress(it), self.info["model"]["max_std"], final, tuple(self.info["anneal_window"]))
         cap = min(cap, self.info.get("std_cap", cap))  # never back up, e.g. after a resume with more time
         if _distributed():  # each rank has its own clock: all take the lowest cap, so their weights agree
             t = torch.tensor([cap], dtype=torch.float64, device=self.device)
@@ -176,6 +186,27 @@ class HiveRunner(OnPolicyRunner):
         with torch.no_grad():
             dist.log_std.clamp_(max=dist.max_log_std)
         return cap
+
+    def _progress(self, it: int) -> float:
+        """How far the run is after iteration ``it`` (0..1): the larger of its iterations and
+        its time against their limits."""
+        progress = (it + 1) / self.iterations if self.iterations else 0.0
+        if self.max_wall_s:
+            progress = max(progress, self.wall_s / self.max_wall_s)
+        return min(progress, 1.0)
+
+    def _guide_rate(self, it: int) -> float | None:
+        """--guide, after iteration ``it``: set the imitation's step size for the next update
+        and return it (the metrics' imitation_rate), or None when not guided."""
+        if self.guide.teacher == "none":
+            return None
+        rate = self.guide.rate_at(self._progress(it))
+        if _distributed():  # each rank has its own clock: all take the lowest, so their weights agree
+            t = torch.tensor([rate], dtype=torch.float64, device=self.device)
+            torch.distributed.all_reduce(t, op=torch.distributed.ReduceOp.MIN)
+            rate = float(t.item())
+        self.alg.imitation_rate = rate
+        return rate
 
     def save(self, path: str, infos: dict | None = None) -> None:
         saved = self.alg.save()
@@ -206,6 +237,7 @@ class HiveRunner(OnPolicyRunner):
         self.env_steps += int(d["env_steps"])
         self.wall_s += dt
         cap = self._anneal_std(it)
+        imitation_rate = self._guide_rate(it)
         if self.ema is not None:
             self.ema.update()
         stage = self.curriculum.stage
@@ -231,6 +263,7 @@ class HiveRunner(OnPolicyRunner):
                 "learning_rate": stats_dict.get("Optimizer/learning_rate"),
                 "policy_std": stats_dict.get("Model/mean_policy_std"),
                 **({"std_cap": cap} if cap is not None else {}),
+                **({"imitation_rate": imitation_rate} if imitation_rate is not None else {}),
             }
             with open(self.run_dir / "metrics.jsonl", "a") as f:
                 f.write(json.dumps(row) + "\n")
@@ -246,6 +279,14 @@ class HiveRunner(OnPolicyRunner):
             self.stop_requested = self.out_of_time = True
         if self.stop_requested:
             raise _StopRequested
+
+
+def guide_config(info: dict) -> GuideConfig:
+    """A run's imitation settings (none for runs from before guided training)."""
+    g = dict(info.get("guide") or {})
+    if "window" in g:
+        g["window"] = tuple(g["window"])
+    return GuideConfig(**g)
 
 
 def _distributed() -> bool:
@@ -312,6 +353,21 @@ def train(args: TrainArgs) -> Path:
         info = {"run": args.run, "model": args.net.to_dict(), "ppo": args.ppo.to_dict(), "sim": asdict(sim),
                 "curriculum": args.curriculum.to_dict(), "num_ants": num_ants, "ants": args.ants,
                 "worlds": args.worlds, "seed": args.seed}
+        if args.init_from is not None:
+            base = load_checkpoint(args.init_from)
+            base_model = configs(base)[0]
+            held, asked = dataclasses.replace(base_model, bf16=args.net.bf16).to_dict(), args.net.to_dict()
+            differ = [f"{k} {held[k]!r} there, {asked[k]!r} here" for k in held if held[k] != asked[k]]
+            if differ:
+                raise ConfigError(f"--init-from {args.init_from} holds another model ({'; '.join(differ)}): give "
+                                  f"the checkpoint's model flags.")
+            info["init_from"] = {"path": str(args.init_from), "iteration": base["iter"],
+                                 "env_steps": base["infos"]["hive"]["env_steps"]}
+        if args.guide.teacher != "none":
+            if args.net.model == "hive-lstm":
+                raise ConfigError("--guide.teacher detour imitates with a non-recurrent actor; --model hive-lstm "
+                                  "has hidden states the imitation pass does not replay: use --model hive or mlp.")
+            info["guide"] = args.guide.to_dict()
     if args.ema is not None:
         info["ema_decay"] = args.ema
     if args.anneal_window is not None and args.anneal_std is None and info.get("anneal_std") is None:
@@ -347,8 +403,10 @@ def train(args: TrainArgs) -> Path:
     torch.manual_seed(info["seed"] * 1000 + rank + 7919 * done_iterations)
     B = info["worlds"]
     # fresh levels after a resume and on every rank: world ids never repeat within a run
-    env = HiveEnv(sim, B, device=device, compile=args.compile,
-                  world_offset=(done_iterations * world_size + rank) * B)
+    guide = guide_config(info)
+    env_kwargs = dict(device=device, compile=args.compile, world_offset=(done_iterations * world_size + rank) * B)
+    env = (HiveEnv(sim, B, **env_kwargs) if guide.teacher == "none"
+           else GuidedEnv(sim, B, **env_kwargs, only_detours=guide.only_detours))
     is_main = rank == 0
     if is_main:
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -361,6 +419,10 @@ def train(args: TrainArgs) -> Path:
                         env_steps=0 if ckpt is None else info["env_steps"],
                         wall_s=0.0 if ckpt is None else info["wall_s"], compile_networks=args.compile_networks,
                         max_wall_s=max_wall_s, iterations=args.iterations)
+    if ckpt is None and args.init_from is not None:
+        runner.alg.load(base, {"actor": True, "critic": True}, strict=True)
+        print(f"run {args.run!r} starts from the weights of {args.init_from} (iteration {base['iter']}, "
+              f"{info['init_from']['env_steps']:,} env-steps)")
     if ckpt is not None:
         runner.alg.load(ckpt, None, strict=True)
         runner.current_learning_iteration = ckpt["iter"]
@@ -368,6 +430,7 @@ def train(args: TrainArgs) -> Path:
             _prune_metrics(run_dir / "metrics.jsonl", ckpt["iter"])
         print(f"resuming run {args.run!r} after iteration {ckpt['iter']} ({info['env_steps']:,} env-steps so far)")
     runner._anneal_std(done_iterations - 1)  # a resumed run's rollouts and updates keep its cap
+    runner._guide_rate(done_iterations - 1)
     if info.get("ema_decay") is not None:
         state = None if ckpt is None else ckpt.get("ema")
         if is_main and state is not None and state.get("decay") != info["ema_decay"]:

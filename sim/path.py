@@ -31,6 +31,14 @@ _ANGLE = [k * math.pi / 4 for k in range(SIDES)]  # plane normals: +x, then coun
 _NORMAL = tuple((round(math.cos(a), 12), round(math.sin(a), 12)) for a in _ANGLE)
 
 
+def _norm(d: Tensor) -> Tensor:
+    """Length of vectors stacked on the leading axis, (2, ...) -> (...): pointwise, where
+    `torch.linalg.vector_norm(d, dim=0)` reduces over the outer axis, eagerly 12.6 ms against
+    0.03 for (2, 5, 24, 512) on 2 cores (one-off); it took the detour policy from 27 to 16 ms
+    per step at 512 worlds."""
+    return torch.hypot(d[0], d[1])
+
+
 def _normals(like: Tensor) -> Tensor:
     """The octagon's outward unit normals. Shape: (2, 8)."""
     return constant(_NORMAL, like.device, like.dtype).T
@@ -110,7 +118,7 @@ def _edges(centre: Tensor, offset: Tensor, node: Tensor, arena_half: float, clea
     inside_other = blocked(node, node, centre, offset)  # a zero-length segment: the point itself
     ok = slot_ok & inside_arena & ~inside_other
     pair_ok = ok[:, None] & ok[None] & ~blocked(node[:, :, None], node[:, None], centre, offset)  # (N, N, B)
-    edge = torch.where(pair_ok, torch.linalg.vector_norm(node[:, :, None] - node[:, None], dim=0), FAR)
+    edge = torch.where(pair_ok, _norm(node[:, :, None] - node[:, None]), FAR)
     return ok, edge
 
 
@@ -128,7 +136,7 @@ def vertex_distances(centre: Tensor, offset: Tensor, node: Tensor, goal: Tensor,
     N = node.shape[1]
     ok, edge = _edges(centre, offset, node, arena_half, clearance)
     to_goal = torch.where(ok & ~blocked(node, goal[:, None], centre, offset),
-                          torch.linalg.vector_norm(node - goal[:, None], dim=0), FAR)
+                          _norm(node - goal[:, None]), FAR)
     dist = to_goal
     for _ in range(max(N - 1, 0)):  # Bellman-Ford; a fixed count of rounds
         dist = torch.minimum(dist, (edge + dist[None]).amin(dim=1))
@@ -172,10 +180,10 @@ def _routes(p: Tensor, goal: Tensor, centre: Tensor, offset: Tensor, node: Tenso
             node_dist: Tensor) -> tuple[Tensor, Tensor]:
     """The two kinds of route from p: straight to the goal (FAR where an octagon is in the
     way) and via each vertex (FAR where p cannot see it). Shapes: (B,) and (N, B)."""
-    straight = torch.linalg.vector_norm(p - goal, dim=0)
+    straight = _norm(p - goal)
     offset = _seen_from(p, centre, offset)  # (M, 8, B)
     direct = torch.where(blocked(p, goal, centre, offset), FAR, straight)
-    via = torch.linalg.vector_norm(p[:, None] - node, dim=0) + node_dist  # (N, B)
+    via = _norm(p[:, None] - node) + node_dist  # (N, B)
     via = torch.where(blocked(p[:, None], node, centre, offset), FAR, via)
     return direct, via
 
@@ -191,7 +199,7 @@ def distance(p: Tensor, goal: Tensor, centre: Tensor, offset: Tensor, node: Tens
     Returns:
         Shape: (B,).
     """
-    straight = torch.linalg.vector_norm(p - goal, dim=0)
+    straight = _norm(p - goal)
     if node.shape[1] == 0:  # a world without barrier slots (a static shape, not data)
         return straight
     direct, via = _routes(p, goal, centre, offset, node, node_dist)
@@ -234,14 +242,14 @@ def first_hop(p: Tensor, target: Tensor, centre: Tensor, offset: Tensor, node: T
     if node.shape[1] == 0:
         return target
     seen = _seen_from(p, centre, offset)  # (M, 8, A, B)
-    direct = torch.where(blocked(p, target, centre, seen), FAR, torch.linalg.vector_norm(p - target, dim=0))  # (A, B)
+    direct = torch.where(blocked(p, target, centre, seen), FAR, _norm(p - target))  # (A, B)
     # last leg, vertex j -> target (the target may sit pressed into an octagon too)
     at_target = _seen_from(target, centre, offset)[:, :, :, None]  # (M, 8, A, 1, B)
     last = torch.where(blocked(node[:, None], target[:, :, None], centre, at_target), FAR,
-                       torch.linalg.vector_norm(node[:, None] - target[:, :, None], dim=0))  # (A, N, B)
+                       _norm(node[:, None] - target[:, :, None]))  # (A, N, B)
     rest = (pair_dist[None] + last[:, None]).amin(dim=2)  # (A, N, B): vertex i -> ... -> target
     first = torch.where(blocked(p[:, :, None], node[:, None], centre, seen[:, :, :, None]), FAR,
-                        torch.linalg.vector_norm(p[:, :, None] - node[:, None], dim=0))  # (A, N, B)
+                        _norm(p[:, :, None] - node[:, None]))  # (A, N, B)
     best, k = (first + rest).min(dim=1)  # (A, B)
     hop = node.gather(1, k[None].expand(2, -1, -1))  # (2, A, B)
     return torch.where((best < direct) & (best < FAR), hop, target)

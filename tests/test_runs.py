@@ -58,6 +58,12 @@ def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
     assert "| round | hive, path progress | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "round")])
     make_run(tmp_path, "detour", [row(0, 1.0, 3, 0.0, 1.0)], blocking_barrier=0.5)
     assert "| detour | hive, blocking barrier 0.5 | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "detour")])
+    ft = make_run(tmp_path, "ft", [row(0, 1.0, 3, 0.0, 1.0)])
+    cfg = json.loads((ft / "config.json").read_text())
+    cfg |= {"guide": {"teacher": "detour", "learning_rate": 1e-4, "imitate": "move"},
+            "init_from": {"path": "results/runs/base/latest.pt", "iteration": 9, "env_steps": 100}}
+    (ft / "config.json").write_text(json.dumps(cfg))
+    assert "| ft | hive, guided by the detour (move) at 0.0001, from base | 512 x 32 |" in runs_markdown([summarize_run(ft)])
     make_run(tmp_path, "wide", [row(0, 1.0, 3, 0.0, 1.0)], width=128, max_std=1.0)  # only a width off ours is shown
     assert "| wide | hive, width 128, std <= 1 | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "wide")])
     make_run(tmp_path, "slow", [row(0, 1.0, 3, 0.0, 1.0)], schedule="fixed", learning_rate=1e-4, max_std=1.0)

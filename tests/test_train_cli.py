@@ -116,6 +116,29 @@ def test_a_time_budget_stops_and_saves_and_a_resume_past_it_does_nothing(tmp_pat
     assert load_checkpoint(tmp_path / "m" / "latest.pt")["iter"] == 0  # nothing trained, nothing overwritten
 
 
+def test_init_from_starts_a_new_run_from_a_checkpoints_weights_and_refuses_another_model(tmp_path, capsys):
+    r = train(tmp_path, "--run", "base", "--iterations", "1")
+    assert r.returncode == 0, r.stderr[-2000:]
+    base = load_checkpoint(tmp_path / "base" / "latest.pt")
+    # a step size of 1e-12 leaves the weights where they started: the base's, not a fresh draw
+    still = ["--iterations", "1", "--ppo.schedule", "fixed", "--ppo.learning-rate", "1e-12", "--seed", "5"]
+    for name, extra in (("ft", ["--init-from", str(tmp_path / "base" / "latest.pt")]), ("fresh", [])):
+        r = train(tmp_path, "--run", name, *still, *extra)
+        assert r.returncode == 0, r.stderr[-2000:]
+    ft, fresh = (load_checkpoint(tmp_path / n / "latest.pt") for n in ("ft", "fresh"))
+    for k, v in base["actor_state_dict"].items():
+        torch.testing.assert_close(ft["actor_state_dict"][k], v, atol=1e-9, rtol=0)
+    assert not torch.allclose(fresh["actor_state_dict"]["encoder.0.weight"], base["actor_state_dict"]["encoder.0.weight"])
+    info = ft["infos"]["hive"]
+    assert info["init_from"]["iteration"] == 0 and info["env_steps"] == 8 * 4 and ft["iter"] == 0  # counters from 0
+    capsys.readouterr()
+    assert hive.main(["train", "--logdir", str(tmp_path), "--run", "w", "--no-compile", "--width", "32",
+                      "--init-from", str(tmp_path / "base" / "latest.pt")]) == 2
+    err = capsys.readouterr().err
+    assert "holds another model (width 16 there, 32 here; heads 2 there, 8 here)" in err and err.count("\n") == 1
+    assert not (tmp_path / "w").exists()
+
+
 def test_a_budget_reached_on_the_last_iteration_says_the_run_is_finished(tmp_path):
     r = train(tmp_path, "--run", "f", "--iterations", "1", "--max-minutes", "1e-9")
     assert r.returncode == 0, r.stderr[-2000:]
