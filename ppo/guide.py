@@ -16,9 +16,11 @@ log-probability of the teacher's actions. The student still sees only its observ
   own Adam (its step size is the imitation's weight: Adam undoes a scale on the loss). The
   runner sets the step size before every update (`GuideConfig.rate_at`).
 
-Cost: the teacher's routes are compiled; with it the rollouts take about 5 ms more per step
-at 512 worlds on 2 cores, and the imitation pass one actor forward and backward over the rollout.
-Non-recurrent models only (the imitation pass has no hidden states to replay).
+Cost: the teacher's steering is compiled (5.4 ms per step at 512 worlds on 2 cores, one-off),
+and the imitation pass is one actor forward and backward over the rollout: fine-tuning runs
+made 13.0k env-steps/s guided against 17.9k unguided, one after the other on one machine
+(README, "Guided by the detour"). Non-recurrent models only (the imitation pass has no hidden
+states to replay).
 """
 
 from __future__ import annotations

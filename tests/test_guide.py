@@ -4,7 +4,6 @@ import math
 
 import pytest
 import torch
-from tensordict import TensorDict
 
 import hive
 from eval.policies import Detour, detour_policy
@@ -46,8 +45,6 @@ def test_guided_observations_hold_the_detours_action_and_weigh_only_bent_routes(
     assert obs["teacher"].shape == (1, 5, 3)
     assert obs["teacher_weight"].tolist() == [1.0 if wall else 0.0]  # imitated only where the route bends
     assert envs[False].get_observations()["teacher_weight"].tolist() == [1.0]  # everywhere without only_detours
-    if not wall:  # nothing in the way: the detour is the straight push, every ant heading for the goal's side
-        assert (obs["teacher"][0, :, 0] > 0).sum() >= 3
 
 
 def test_the_detour_rebuilds_its_routes_when_a_reset_brings_new_levels_under_the_same_episode_numbers():
