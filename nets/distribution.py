@@ -94,20 +94,19 @@ class AntGaussian(Distribution):
         """(mean (..., A*3), std (..., A*3), mask (..., A) float): enough to rebuild it for the KL."""
         return self.mean, self.std, self._mask
 
+    def _log_density(self, outputs: torch.Tensor) -> torch.Tensor:
+        """Log-density of flat actions per ant and dimension. Shape: (..., A, 3)."""
+        z = (outputs.float().view_as(self._mean) - self._mean) / self._std
+        return -0.5 * z * z - self._std.log() - _LOG_SQRT_2PI
+
     def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
         """Log-density of flat actions, summed over dimensions and active ants. Shape: (...)."""
-        x = outputs.float().view_as(self._mean)
-        z = (x - self._mean) / self._std
-        per_ant = (-0.5 * z * z - self._std.log() - _LOG_SQRT_2PI).sum(-1)  # (..., A)
-        return (per_ant * self._mask).sum(-1)
+        return (self._log_density(outputs).sum(-1) * self._mask).sum(-1)
 
     def move_log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
         """Log-density of the actions' move (forward, strafe), the turn left out, summed over
         the active ants. Shape: (...)."""
-        x = outputs.float().view_as(self._mean)[..., :2]
-        z = (x - self._mean[..., :2]) / self._std[:2]
-        per_ant = (-0.5 * z * z - self._std[:2].log() - _LOG_SQRT_2PI).sum(-1)  # (..., A)
-        return (per_ant * self._mask).sum(-1)
+        return (self._log_density(outputs)[..., :2].sum(-1) * self._mask).sum(-1)
 
     def kl_divergence(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> torch.Tensor:
         """KL(old || new) summed over dimensions and the active ants (old mask). Shape: (...)."""

@@ -121,9 +121,9 @@ class GuidedPPO(PPO):
         """Adam's step size of the next imitation step; 0 skips it (set by the runner)."""
         self.imitation_optimizer = torch.optim.Adam(self._raw_actor.parameters(), lr=1e-3)
 
-    def imitation_loss(self, obs: TensorDict) -> tuple[torch.Tensor, torch.Tensor]:
-        """(loss, weight): the mean negative log-probability per imitated ant of the teacher's
-        actions under the actor, over the samples of weight 1, and those samples' count."""
+    def imitation_loss(self, obs: TensorDict) -> torch.Tensor:
+        """The mean negative log-probability per imitated ant of the teacher's actions under
+        the actor, over the samples of weight 1."""
         with torch.amp.autocast(device_type=torch.device(self.device).type, enabled=self.use_mixed_precision,
                                 dtype=torch.bfloat16):
             self.actor(obs, stochastic_output=True)
@@ -132,7 +132,7 @@ class GuidedPPO(PPO):
                         else self.actor.distribution.move_log_prob(teacher))  # (N,), summed over active ants
         w = obs["teacher_weight"].float()
         ants = (w * obs["mask"].float().sum(-1)).sum()
-        return -(w * log_prob.float()).sum() / ants.clamp_min(1.0), w.sum()
+        return -(w * log_prob.float()).sum() / ants.clamp_min(1.0)
 
     def update(self) -> tuple[dict[str, float], dict[str, float]]:
         loss_dict, stats_dict = super().update()  # clears the storage's step counter, not its data
@@ -151,7 +151,7 @@ class GuidedPPO(PPO):
         total, count = torch.zeros((), device=self.device), 0
         for i in range(k):
             batch = obs[order[i * n // k:(i + 1) * n // k]]
-            loss, weight = self.imitation_loss(batch)
+            loss = self.imitation_loss(batch)
             self.imitation_optimizer.zero_grad()
             loss.backward()
             if self.is_multi_gpu:

@@ -89,21 +89,21 @@ def test_the_imitation_loss_of_a_uniform_actor_is_the_log_of_its_bucket_count_an
     obs = env.get_observations()
     amount = torch.linalg.vector_norm(obs["teacher"][..., :2], dim=-1)
     assert (amount > 0.5).all()  # the teacher walks at full amount: 4 amounts x 8 angles (x 5 turns) per ant
-    loss, weight = alg.imitation_loss(obs)
-    assert loss.item() == pytest.approx(math.log(buckets), rel=1e-5) and weight.item() == 6
+    assert obs["teacher_weight"].tolist() == [1.0] * 6  # every sample imitated (only_detours off)
+    assert alg.imitation_loss(obs).item() == pytest.approx(math.log(buckets), rel=1e-5)
     # a trained actor: a sample of weight 0 counts for nothing, whatever its teacher's action
     torch.manual_seed(1)
     with torch.no_grad():
         last.weight.normal_()
     two = obs[:2].clone()
     two["teacher_weight"] = torch.tensor([1.0, 0.0])
-    first_only = alg.imitation_loss(obs[:1])[0]
-    torch.testing.assert_close(alg.imitation_loss(two)[0], first_only)
+    first_only = alg.imitation_loss(obs[:1])
+    torch.testing.assert_close(alg.imitation_loss(two), first_only)
     two["teacher"][1] = -two["teacher"][1]
-    torch.testing.assert_close(alg.imitation_loss(two)[0], first_only)
+    torch.testing.assert_close(alg.imitation_loss(two), first_only)
     turned = obs[:1].clone()
     turned["teacher"][..., 2] = torch.where(turned["teacher"][..., 2] > 0, -1.0, 1.0)  # another turn bucket
-    changed = not torch.allclose(alg.imitation_loss(turned)[0], first_only)
+    changed = not torch.allclose(alg.imitation_loss(turned), first_only)
     assert changed == (imitate == "action")  # imitating the move only, the teacher's turn does not count
 
 
@@ -141,11 +141,11 @@ def test_the_imitation_step_moves_the_actor_towards_the_teacher_and_leaves_the_c
     collect(env, alg, T)
     obs = alg.storage.observations.flatten(0, 1)
     critic = {k: v.clone() for k, v in alg.critic.state_dict().items()}
-    before = alg.imitation_loss(obs)[0].item()
+    before = alg.imitation_loss(obs).item()
     alg.imitation_rate = 1e-2
     for _ in range(10):
         alg._imitate()
-    after = alg.imitation_loss(obs)[0].item()
+    after = alg.imitation_loss(obs).item()
     assert after < before - 0.5, (before, after)
     assert all(torch.equal(v, alg.critic.state_dict()[k]) for k, v in critic.items())
     # at rate 0 the update is rsl-rl's PPO alone: no imitation loss, no imitation step
