@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control eval-references train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -216,6 +216,13 @@ train-hive-2ep-discrete: PRECISION = --no-bf16
 train-hive-2ep-discrete: $(STAMP)
 	$(call train_run,hive-2ep-discrete,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001)
 
+# The best recipe with a command that cannot die: its refine ends in a bare Linear instead of
+# LayerNorm + ReLU, whose output was exactly zero in most runs above (README, "The dead command").
+train-hive-2ep-discrete-plaincmd: ITERS = 12000
+train-hive-2ep-discrete-plaincmd: PRECISION = --no-bf16
+train-hive-2ep-discrete-plaincmd: $(STAMP)
+	$(call train_run,hive-2ep-discrete-plaincmd,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001 --plain-command)
+
 # The recurrent model with the discrete actions: train-hive-lstm-2ep-cap10 (which met the
 # recurrent targets) with the buckets and entropy bonus of train-hive-2ep-discrete. No std, so no
 # cap. Meant for 120 minutes in fp32; stopped at 10.5M env-steps, still on the curriculum's first
@@ -277,6 +284,16 @@ train-ft-guided-move: $(STAMP)
 		--guide.imitate move $$([ -f logs/ft-guided-move/latest.pt ] && echo --resume)
 train-ft-control: $(STAMP)
 	$(PY) hive.py train --run ft-control $(FT_FLAGS) $$([ -f logs/ft-control/latest.pt ] && echo --resume)
+# The same 30 minutes with the team's memory of the barriers it has seen in each ant's observation
+# (--sim.barrier-memory; the base's weights get zero columns for the new numbers): whether a team
+# that can remember where a barrier ends learns the detour (README, "What the team sees").
+train-ft-memory: $(STAMP)
+	$(PY) hive.py train --run ft-memory $(FT_FLAGS) --sim.barrier-memory $$([ -f logs/ft-memory/latest.pt ] && echo --resume)
+# ... and guided by the detour round what the team has seen, which that observation holds: a
+# teacher the student can represent, unlike the detour that reads the level (train-ft-guided).
+train-ft-memory-guided: $(STAMP)
+	$(PY) hive.py train --run ft-memory-guided $(FT_FLAGS) --sim.barrier-memory --guide.teacher detour-memory \
+		--guide.learning-rate 1e-4 $$([ -f logs/ft-memory-guided/latest.pt ] && echo --resume)
 
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
@@ -382,12 +399,13 @@ eval-actions: $(STAMP)
 		done; done; \
 	done
 
-# The references that play without learning, on the protocol's levels: the straight push and
-# the detour (the same push along the shortest route round the barriers, reading the level), at
-# 5 and 8 ants (README, "What the world allows").
+# The references that play without learning, on the protocol's levels: the straight push, the
+# detour (the same push along the shortest route round the barriers, reading the level) and the
+# detour round only what the team's LiDAR sees now or has seen this episode, at 5 and 8 ants
+# (README, "What the world allows", "What the team sees").
 eval-references: $(STAMP)
 	@mkdir -p results/eval
-	@for p in scripted detour; do for a in 5 8; do out=results/eval/$${p}_ants$${a}; echo "$$p, $$a ants -> $$out.json"; \
+	@for p in scripted detour detour-view detour-memory; do for a in 5 8; do out=results/eval/$${p}_ants$${a}; echo "$$p, $$a ants -> $$out.json"; \
 		$(PY) hive.py eval --policy $$p --ants $$a --episodes 1000 --seed 5 --json --out $${out}_episodes.jsonl \
 			> $$out.json.tmp && mv $$out.json.tmp $$out.json || { rm -f $$out.json.tmp; exit 1; }; \
 	done; done

@@ -113,11 +113,12 @@ class Eval:
 
     ckpt: str | None = None
     """Checkpoint written by `hive.py train` (a run's latest.pt or model_<it>.pt)."""
-    policy: Literal["checkpoint", "scripted", "detour", "random"] = "checkpoint"
+    policy: Literal["checkpoint", "scripted", "detour", "detour-view", "detour-memory", "random"] = "checkpoint"
     """Who plays: the checkpoint's actor (see --actions), or (no --ckpt) a reference without learning:
     the scripted push of eval.policies straight at the goal, the same push along the shortest
-    route round the barriers (detour; it reads the level), or uniform random actions, on the
-    default world."""
+    route round the barriers (detour; it reads the level), or round only what the team's LiDAR
+    sees of them this step (detour-view) or has seen this episode (detour-memory;
+    eval.policies.TeamDetour), or uniform random actions, on the default world."""
     ants: str = ""
     """Team size(s): 8, a range 1-16 or a list 5,8 (default: as trained)."""
     episodes: int = 1000
@@ -165,9 +166,10 @@ class Replay:
     """Rerun file to write."""
     ckpt: str | None = None
     """Checkpoint whose greedy actor plays (default: --policy)."""
-    policy: Literal["scripted", "detour", "random"] = "scripted"
+    policy: Literal["scripted", "detour", "detour-view", "detour-memory", "random"] = "scripted"
     """Without --ckpt: a hand-written push (eval.policies.scripted_policy), the same push round the
-    barriers (eval.policies.detour_policy) or uniform random actions."""
+    barriers (eval.policies.detour_policy), round what the team sees of them now or has seen
+    this episode (detour-view, detour-memory: eval.policies.TeamDetour) or uniform random actions."""
     ants: int | None = None
     """Team size (default: as trained, or 5)."""
     seed: int = 5
@@ -276,11 +278,11 @@ def run_eval(args: Eval) -> dict:
     if args.seed < 0:
         raise ConfigError(f"--seed ({args.seed}) must be >= 0.")
     if (args.policy == "checkpoint") == (args.ckpt is None):
-        raise ConfigError("give --ckpt (a trained model) or --policy scripted|detour|random (a reference), not both or "
-                          "neither.")
+        raise ConfigError("give --ckpt (a trained model) or --policy scripted|detour|detour-view|detour-memory|random (a reference), "
+                          "not both or neither.")
     if args.actions != "mean" and args.ckpt is None:
         raise ConfigError(f"--actions {args.actions} is for a checkpoint's action distribution; give --ckpt with it "
-                          "(the scripted, detour and random policies take --actions mean).")
+                          "(the reference policies take --actions mean).")
     info = load_checkpoint(args.ckpt)["infos"]["hive"] if args.ckpt else None
     trained_ants = info["num_ants"] if info else SimConfig().num_ants
     sizes = parse_team_sizes(args.ants) if args.ants else [trained_ants]
@@ -300,7 +302,7 @@ def run_eval(args: Eval) -> dict:
                                         actions=args.actions, **conditions)
         else:
             sim = evaluation_config(SimConfig(), A, args.seed, **conditions)
-            policy = reference_policy(args.policy, sim, args.seed)
+            policy = reference_policy(args.policy, sim, args.seed, compile=args.compile)
             ep = run_episodes(policy, sim.replace(num_ants=slots or A), args.episodes, args.device, args.compile,
                               progress=not args.json, active=A if slots else None)
             r = {"ants": A, "model": args.policy, "pooling": None, "seed": args.seed, **summarize(ep, sim.max_steps)}

@@ -9,7 +9,7 @@ import torch
 from tensordict import TensorDict
 
 from nets.distribution import AntCategorical
-from sim import path
+from sim import lidar, path, physics
 from sim.config import SimConfig
 from sim.state import State
 
@@ -112,17 +112,22 @@ class Detour:
         return torch.cat([lv.episode[None].to(lv.goal_pos.dtype), lv.goal_pos, lv.poly_pos[:, K0:].flatten(0, 1)])
 
     def _build(self, lv, worlds: torch.Tensor) -> dict[str, torch.Tensor]:
-        cfg, K0 = self.cfg, 1 + self.cfg.num_cubes
+        K0 = 1 + self.cfg.num_cubes
         half = lv.poly_local[:, K0:, :, worlds].abs().amax(dim=2)  # (2, M, W): axis-aligned barriers
-        active = lv.poly_active[K0:, worlds]
-        centre = lv.poly_pos[:, K0:, worlds]
+        graph = self._graphs(lv.poly_pos[:, K0:, worlds], half, lv.poly_active[K0:, worlds], lv.goal_pos[:, worlds])
+        return dict(key=self._key(lv)[:, worlds], **graph)
+
+    def _graphs(self, centre: torch.Tensor, half: torch.Tensor, active: torch.Tensor,
+                goal: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The two route graphs round barriers of centres and half extents (2, M, W), active (M, W)."""
+        arena = self.cfg.arena_half
         offset = path.octagons(half, active, self.clearance)
         node = path.vertices(centre, offset)
-        node_dist = path.vertex_distances(centre, offset, node, lv.goal_pos[:, worlds], cfg.arena_half, self.clearance)
+        node_dist = path.vertex_distances(centre, offset, node, goal, arena, self.clearance)
         ant_offset = path.octagons(half, active, self.ant_clearance)
         ant_node = path.vertices(centre, ant_offset)
-        ant_pairs = path.vertex_pair_distances(centre, ant_offset, ant_node, cfg.arena_half, self.ant_clearance)
-        return dict(key=self._key(lv)[:, worlds], centre=centre, offset=offset, node=node, node_dist=node_dist,
+        ant_pairs = path.vertex_pair_distances(centre, ant_offset, ant_node, arena, self.ant_clearance)
+        return dict(centre=centre, offset=offset, node=node, node_dist=node_dist,
                     ant_offset=ant_offset, ant_node=ant_node, ant_pairs=ant_pairs)
 
     def refresh(self, lv) -> None:
@@ -136,6 +141,12 @@ class Detour:
         if new.numel():
             for k, v in self._build(lv, new).items():
                 g[k] = g[k].index_copy(v.dim() - 1, new, v)
+
+    def waypoint(self, st: State) -> torch.Tensor:
+        """Where the MacGuffin is pushed first, on the graphs of the last `refresh`: a grown
+        barrier's corner or the goal. Shape: (2, B)."""
+        g = self.graph
+        return path.waypoint(st.poly_pos[:, 0], st.level.goal_pos, g["centre"], g["offset"], g["node"], g["node_dist"])
 
     def _steer_eager(self, st: State, g: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         goal = st.level.goal_pos
@@ -153,23 +164,101 @@ class Detour:
         return self.steer(st)[0]
 
 
+class TeamDetour(Detour):
+    """`Detour` that knows only what the team's LiDAR sees: its routes go round the seen part
+    of each barrier (`sim.lidar.seen_barriers`, pooled over the active ants' rays), and a
+    barrier no ray has hit is not there. With ``memory`` False, what the team sees this step;
+    with it, everything the team has seen since its episode began (per barrier, the span
+    from the lowest to the highest point seen). The MacGuffin, goal and ants are read from
+    the state, as every ant observes them (its own pose, the MacGuffin and goal in polar
+    form). So without memory its action is a function of the team's observations of this
+    step (cubes aside): what a memoryless team that pools its views could do by the
+    detour's rule; with memory, what remembering the views adds (in a world with
+    `SimConfig.barrier_memory` it reads the state's memory, which is the same). The route graphs are
+    rebuilt every step, inside `steer` (compiled with ``compile``: about 95 s the first time
+    on 2 cores, then 73 against 252 ms per step at 512 worlds, one-off). Call `refresh(level)`
+    before every `steer`: it forgets what was seen in the worlds whose level changed."""
+
+    def __init__(self, cfg: SimConfig, memory: bool = False, clearance: float = DETOUR_CLEARANCE,
+                 ant_clearance: float = DETOUR_ANT_CLEARANCE, compile: bool = False) -> None:
+        super().__init__(cfg, clearance, ant_clearance)
+        self.memory = memory
+        self.seen: dict[str, torch.Tensor] = {}
+        """What the team has seen this episode, with ``memory``: per barrier the world-frame
+        corners lo, hi (2, M, B) of the seen span, whether any of it was seen (M, B), and the
+        levels' keys (see `Detour._key`)."""
+        self._team = torch.compile(self._team_eager, dynamic=False) if compile else self._team_eager
+
+    def refresh(self, lv) -> None:
+        """Forget what was seen where a world's level changed (all, the first time)."""
+        key = self._key(lv)
+        M, B = self.cfg.max_barriers, key.shape[-1]
+        if not self.seen or self.seen["key"].shape != key.shape:
+            zero = torch.zeros(2, M, B, device=key.device)
+            self.seen = dict(lo=zero, hi=zero, active=torch.zeros(M, B, dtype=torch.bool, device=key.device), key=key)
+            return
+        self.seen["active"] = self.seen["active"] & (self.seen["key"] == key).all(dim=0)
+        self.seen["key"] = key
+
+    def _view(self, st: State, seen: dict[str, torch.Tensor]):
+        """The barriers' parts to go round, and the updated memory."""
+        if self.memory and self.cfg.barrier_memory:  # the state keeps the same memory (sim.observe.remember)
+            K0 = 1 + self.cfg.num_cubes
+            lo, hi = st.seen_lo[:, K0:], st.seen_hi[:, K0:]
+            return self._graphs((lo + hi) / 2, (hi - lo) / 2, st.seen_any[K0:], st.level.goal_pos), seen
+        centre, half, active = lidar.seen_barriers(self.cfg, st, physics.polygon_geometry(st))
+        if self.memory:
+            lo, hi, had = centre - half, centre + half, seen["active"]
+            lo = torch.where(had, torch.where(active, torch.minimum(lo, seen["lo"]), seen["lo"]), lo)
+            hi = torch.where(had, torch.where(active, torch.maximum(hi, seen["hi"]), seen["hi"]), hi)
+            active = active | had
+            centre, half = (lo + hi) / 2, (hi - lo) / 2
+            seen = dict(lo=lo, hi=hi, active=active)
+        return self._graphs(centre, half, active, st.level.goal_pos), seen
+
+    def _team_eager(self, st: State, seen: dict[str, torch.Tensor]):
+        g, seen = self._view(st, seen)
+        return *self._steer_eager(st, g), seen
+
+    def _memory(self) -> dict[str, torch.Tensor]:
+        if not self.seen:
+            raise RuntimeError("TeamDetour.refresh(level) must run before steer or waypoint.")
+        return {k: self.seen[k] for k in ("lo", "hi", "active")}
+
+    def steer(self, st: State) -> tuple[torch.Tensor, torch.Tensor]:
+        """(actions (B, A, 3), bends (B,) bool), round what the team sees (and has seen)."""
+        action, bends, seen = self._team(st, self._memory())
+        if self.memory:
+            self.seen.update(seen)
+        return action, bends
+
+    def waypoint(self, st: State) -> torch.Tensor:
+        """Where the MacGuffin is pushed first, round what the team sees (and has seen, without
+        remembering this view). Shape: (2, B)."""
+        g, _ = self._view(st, self._memory())
+        return path.waypoint(st.poly_pos[:, 0], st.level.goal_pos, g["centre"], g["offset"], g["node"], g["node_dist"])
+
+
 def detour_policy(cfg: SimConfig, clearance: float = DETOUR_CLEARANCE,
                   ant_clearance: float = DETOUR_ANT_CLEARANCE) -> Policy:
     """The push round the barriers (`Detour`), as a Policy."""
     return Detour(cfg, clearance, ant_clearance)
 
 
-REFERENCES = ("scripted", "detour", "random")
+REFERENCES = ("scripted", "detour", "detour-view", "detour-memory", "random")
 """The policies that play without a checkpoint (`hive.py eval --policy`, `replay --policy`)."""
 
 
-def reference_policy(name: str, cfg: SimConfig, seed: int = 0) -> Policy:
-    """One of REFERENCES by name: the straight push, the push round the barriers, or random
-    actions from a generator of ``seed``."""
+def reference_policy(name: str, cfg: SimConfig, seed: int = 0, compile: bool = False) -> Policy:
+    """One of REFERENCES by name: the straight push, the push round the barriers (from the
+    level, or from what the team sees now or has seen this episode: `TeamDetour`, its
+    steering compiled with ``compile``), or random actions from a generator of ``seed``."""
     if name not in REFERENCES:
         raise ValueError(f"policy = {name!r} is not one of {', '.join(REFERENCES)}.")
     if name == "random":
         return random_policy(seed)
+    if name in ("detour-view", "detour-memory"):
+        return TeamDetour(cfg, memory=name == "detour-memory", compile=compile)
     return scripted_policy(cfg) if name == "scripted" else detour_policy(cfg)
 
 

@@ -51,6 +51,8 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "progress_distance": cfg.get("sim", {}).get("progress_distance"),
         "blocking_barrier": cfg.get("sim", {}).get("blocking_barrier"),
         "lidar_range": cfg.get("sim", {}).get("lidar_range"),
+        "barrier_memory": cfg.get("sim", {}).get("barrier_memory"),
+        "plain_command": model.get("plain_command"),
         "guide": cfg.get("guide"),
         "init_from": (cfg.get("init_from") or {}).get("path"),
         "steps_per_env": cfg.get("ppo", {}).get("steps_per_env"),
@@ -81,6 +83,8 @@ def runs_markdown(summaries: list[dict]) -> str:
         model = s["model"] if s["pooling"] in (None, "attention") else f"{s['model']}, {pooling}"
         if s["model"] != "mlp" and s.get("width") not in (None, RUNS_WIDTH):  # the MLP's width is per ant
             model += f", width {s['width']}"
+        if s.get("plain_command"):
+            model += ", plain command"
         if s["max_std"] is not None:
             model += f", std <= {s['max_std']:g}"
         if s.get("action_dist") == "discrete":
@@ -99,6 +103,8 @@ def runs_markdown(summaries: list[dict]) -> str:
             model += f", blocking barrier {s['blocking_barrier']:g}"
         if s.get("lidar_range") not in (None, SimConfig.lidar_range):
             model += f", LiDAR range {s['lidar_range']:g}"
+        if s.get("barrier_memory"):
+            model += ", barrier memory"
         guide = s.get("guide") or {}
         if guide.get("teacher", "none") != "none":
             what = " (move)" if guide.get("imitate") == "move" else ""

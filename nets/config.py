@@ -41,6 +41,11 @@ class ModelConfig:
     """Normalise per-ant features with running statistics (ours are already scaled to about [-1, 1])."""
     bf16: bool = False
     """Run the networks under bfloat16 autocast (CPUs with AVX-512 BF16 run about 2x faster)."""
+    plain_command: bool = False
+    """HIVE models: end the command's MLP (refine) with a bare Linear layer, not LayerNorm +
+    ReLU. Ours, off by default so that earlier checkpoints rebuild as trained: with the ReLU
+    the actor's command died (exactly zero for every input, so no gradient reaches the
+    encoder, pooling or refine again) in most of our runs (README, "The dead command")."""
 
     def __post_init__(self) -> None:
         def need(ok: bool, name: str, rule: str) -> None:
@@ -67,7 +72,8 @@ class ModelConfig:
                    "layers": self.mlp_layers, **common}
         else:
             net = {"class_name": "nets.hive:HiveModel", "width": self.width, "heads": self.heads,
-                   "pooling": self.pooling, "recurrent": self.model == "hive-lstm", **common}
+                   "pooling": self.pooling, "recurrent": self.model == "hive-lstm",
+                   "plain_command": self.plain_command, **common}
         if self.action_dist == "discrete":
             dist = {"class_name": "nets.distribution:AntCategorical"}
         else:

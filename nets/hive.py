@@ -35,11 +35,13 @@ class HiveModel(AntModel):
         obs_normalization: Normalise per-ant features with running statistics.
         bf16: Run the layers under bfloat16 autocast (outputs stay fp32).
         distribution_cfg: rsl-rl distribution config; given for the actor only.
+        plain_command: End refine with a bare Linear (`nets.config.ModelConfig.plain_command`).
     """
 
     def __init__(self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int,
                  width: int = 128, heads: int = 8, pooling: str = "attention", recurrent: bool = False,
-                 obs_normalization: bool = False, bf16: bool = False, distribution_cfg: dict | None = None) -> None:
+                 obs_normalization: bool = False, bf16: bool = False, distribution_cfg: dict | None = None,
+                 plain_command: bool = False) -> None:
         super().__init__(obs, obs_groups, obs_set, output_dim, obs_normalization, bf16, distribution_cfg)
         D, W = self.obs_dim, width
         self.is_actor = self.distribution is not None
@@ -52,7 +54,7 @@ class HiveModel(AntModel):
         self.is_recurrent = recurrent
         self.encoder = mlp([D, W, W])
         self.pool = make_pooling(pooling, W, heads)
-        self.refine = mlp([W, W, W])
+        self.refine = mlp([W, W, W], last_plain=plain_command)
         if recurrent:
             self.lstm = nn.LSTM(W, W)
             self.hidden_state: tuple[torch.Tensor, torch.Tensor] | None = None

@@ -34,11 +34,11 @@ from tensordict import TensorDict
 from rsl_rl.algorithms import PPO
 from rsl_rl.utils import reduce_gradients_in_buckets
 
-from eval.policies import Detour
+from eval.policies import Detour, TeamDetour
 from sim.config import SimConfig, require
 from sim.env import HiveEnv
 
-TEACHERS = ("none", "detour")
+TEACHERS = ("none", "detour", "detour-view", "detour-memory")
 IMITATE = ("action", "move")
 
 
@@ -46,8 +46,11 @@ IMITATE = ("action", "move")
 class GuideConfig:
     """The imitation step of guided training (teacher 'none': plain PPO)."""
 
-    teacher: Literal["none", "detour"] = "none"
-    """Whose actions the student imitates: 'detour' (eval.policies.Detour), or 'none'."""
+    teacher: Literal["none", "detour", "detour-view", "detour-memory"] = "none"
+    """Whose actions the student imitates: 'detour' (eval.policies.Detour, which reads the
+    level's barriers), 'detour-view' or 'detour-memory' (eval.policies.TeamDetour, the same
+    round only what the team's LiDAR sees of them this step, or has seen this episode), or
+    'none'."""
     learning_rate: float = 1e-3
     """Adam's step size of the imitation step while at full weight."""
     window: tuple[float, float] = (0.5, 0.8)
@@ -83,12 +86,15 @@ class GuideConfig:
 
 class GuidedEnv(HiveEnv):
     """`HiveEnv` whose observations also hold the teacher's action and the imitation weight
-    (see the module). Args: as `HiveEnv`, plus ``only_detours`` (`GuideConfig`)."""
+    (see the module). Args: as `HiveEnv`, plus ``only_detours`` and ``teacher`` (`GuideConfig`)."""
 
     def __init__(self, cfg: SimConfig, num_envs: int, device: str | torch.device = "cpu", compile: bool = False,
-                 world_offset: int = 0, only_detours: bool = True):
+                 world_offset: int = 0, only_detours: bool = True, teacher: str = "detour"):
         super().__init__(cfg, num_envs, device=device, compile=compile, world_offset=world_offset)
-        self.teacher = Detour(cfg, compile=compile)
+        if teacher not in TEACHERS[1:]:
+            raise ValueError(f"teacher = {teacher!r} is not one of {', '.join(TEACHERS[1:])}.")
+        self.teacher = (Detour(cfg, compile=compile) if teacher == "detour"
+                        else TeamDetour(cfg, memory=teacher == "detour-memory", compile=compile))
         self.only_detours = only_detours
 
     def _obs(self) -> TensorDict:

@@ -208,6 +208,9 @@ class HiveRunner(OnPolicyRunner):
         self.alg.imitation_rate = rate
         return rate
 
+    def _command_alive(self) -> float | None:
+        return command_alive(getattr(self.alg, "_raw_actor", self.alg.actor))
+
     def save(self, path: str, infos: dict | None = None) -> None:
         saved = self.alg.save()
         saved["iter"] = self.current_learning_iteration
@@ -264,6 +267,7 @@ class HiveRunner(OnPolicyRunner):
                 "policy_std": stats_dict.get("Model/mean_policy_std"),
                 **({"std_cap": cap} if cap is not None else {}),
                 **({"imitation_rate": imitation_rate} if imitation_rate is not None else {}),
+                **({"command_alive": alive} if (alive := self._command_alive()) is not None else {}),
             }
             with open(self.run_dir / "metrics.jsonl", "a") as f:
                 f.write(json.dumps(row) + "\n")
@@ -279,6 +283,37 @@ class HiveRunner(OnPolicyRunner):
             self.stop_requested = self.out_of_time = True
         if self.stop_requested:
             raise _StopRequested
+
+
+def command_alive(actor) -> float | None:
+    """The fraction of the actor's last rollout command that is not exactly zero (HIVE models;
+    None for the MLP): 0 means the command is dead, ReLU'd to zero for every input, and the
+    encoder, pooling and refine get no gradient (README, "The dead command")."""
+    cmd = getattr(actor, "last_command", None)
+    return None if cmd is None else float((cmd != 0).float().mean())
+
+
+def grown_inputs(base: dict, base_sim: SimConfig, sim: SimConfig) -> dict:
+    """`base` (a checkpoint) for a run that observes `sim`: where that adds the barrier memory
+    (`SimConfig.barrier_memory`, whose numbers come last in each ant's row) to a base trained
+    without it, every weight that reads the observation gets zero columns for the new numbers,
+    so the run starts acting and valuing exactly as the base did. Otherwise `base` as it is,
+    its observation size checked."""
+    old, new = base_sim.obs_dim, sim.obs_dim
+    if old == new:
+        return base
+    adds_memory = sim.barrier_memory and not base_sim.barrier_memory
+    if not (adds_memory and old == sim.replace(barrier_memory=False).obs_dim):
+        raise ConfigError(f"--init-from's checkpoint observes {old} numbers per ant and this run {new}; they may differ "
+                          "only by --sim.barrier-memory, added to a base trained without it.")
+    grown = dict(base)
+    for key in ("actor_state_dict", "critic_state_dict"):
+        weights = dict(base[key])
+        for name, w in weights.items():
+            if w.dim() == 2 and w.shape[1] == old:
+                weights[name] = torch.cat([w, w.new_zeros(w.shape[0], new - old)], dim=1)
+        grown[key] = weights
+    return grown
 
 
 def guide_config(info: dict) -> GuideConfig:
@@ -365,7 +400,7 @@ def train(args: TrainArgs) -> Path:
                                  "env_steps": base["infos"]["hive"]["env_steps"]}
         if args.guide.teacher != "none":
             if args.net.model == "hive-lstm":
-                raise ConfigError("--guide.teacher detour imitates with a non-recurrent actor; --model hive-lstm "
+                raise ConfigError("--guide.teacher imitates with a non-recurrent actor; --model hive-lstm "
                                   "has hidden states the imitation pass does not replay: use --model hive or mlp.")
             info["guide"] = args.guide.to_dict()
     if args.ema is not None:
@@ -388,6 +423,7 @@ def train(args: TrainArgs) -> Path:
                           "run with --compile-networks; leave that flag out.")
 
     _, _, sim = configs({"infos": {"hive": info}})
+    start = grown_inputs(base, configs(base)[2], sim) if ckpt is None and args.init_from is not None else None
     done_iterations = 0 if ckpt is None else ckpt["iter"] + 1
     remaining = args.iterations - done_iterations
     if remaining <= 0:
@@ -406,7 +442,7 @@ def train(args: TrainArgs) -> Path:
     guide = guide_config(info)
     env_kwargs = dict(device=device, compile=args.compile, world_offset=(done_iterations * world_size + rank) * B)
     env = (HiveEnv(sim, B, **env_kwargs) if guide.teacher == "none"
-           else GuidedEnv(sim, B, **env_kwargs, only_detours=guide.only_detours))
+           else GuidedEnv(sim, B, **env_kwargs, only_detours=guide.only_detours, teacher=guide.teacher))
     is_main = rank == 0
     if is_main:
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -420,7 +456,7 @@ def train(args: TrainArgs) -> Path:
                         wall_s=0.0 if ckpt is None else info["wall_s"], compile_networks=args.compile_networks,
                         max_wall_s=max_wall_s, iterations=args.iterations)
     if ckpt is None and args.init_from is not None:
-        runner.alg.load(base, {"actor": True, "critic": True}, strict=True)
+        runner.alg.load(start, {"actor": True, "critic": True}, strict=True)
         print(f"run {args.run!r} starts from the weights of {args.init_from} (iteration {base['iter']}, "
               f"{info['init_from']['env_steps']:,} env-steps)")
     if ckpt is not None:

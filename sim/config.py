@@ -12,6 +12,10 @@ import math
 from dataclasses import dataclass
 
 
+MEMORY_NUMBERS = 5
+"""Observation numbers per barrier slot with `SimConfig.barrier_memory` (see `sim.observe`)."""
+
+
 class ConfigError(ValueError):
     """A configuration value is out of range; the message names the field and what is allowed."""
 
@@ -134,6 +138,12 @@ class SimConfig:
     agent_id_obs: bool = False
     """Append the original's agent id i / (A - 1) to each ant's observation. Off by default:
     it breaks permutation symmetry and changes meaning with A."""
+    barrier_memory: bool = False
+    """Ours, off by default (not the paper's observation): append to each ant's observation
+    the team's memory of every barrier slot, the span of it the team's LiDAR has seen since
+    the episode began (`sim.lidar.seen_barriers`, kept in the state), in the ant's own frame.
+    LiDAR reaches 10 and barriers are up to 30 long, so a memoryless team cannot tell where
+    a barrier it has walked along ends (README, "What the team sees")."""
 
     # --- reward and episode ---------------------------------------------------------------
     max_steps: int = 1000
@@ -188,7 +198,8 @@ class SimConfig:
     @property
     def obs_dim(self) -> int:
         """D, numbers per ant observation (see `sim.observe.OBS_LAYOUT`)."""
-        return 8 + 2 * self.lidar_rays + 2 + int(self.agent_id_obs)
+        memory = MEMORY_NUMBERS * self.max_barriers if self.barrier_memory else 0
+        return 8 + 2 * self.lidar_rays + 2 + int(self.agent_id_obs) + memory
 
 
 def ant_spawn_cell(cfg: SimConfig) -> float:
@@ -256,6 +267,7 @@ def _check(cfg: SimConfig) -> None:
          "it must be an integer in 1..256")
     need(isinstance(cfg.lidar_rays, int) and 1 <= cfg.lidar_rays <= 1024, "lidar_rays", "it must be an integer in 1..1024")
     need(isinstance(cfg.max_steps, int) and cfg.max_steps >= 1, "max_steps", "it must be an integer >= 1")
+    need(isinstance(cfg.barrier_memory, bool), "barrier_memory", "it must be True or False")
     need(isinstance(cfg.seed, int) and 0 <= cfg.seed < 2**31, "seed", "it must be an integer in [0, 2**31)")
     need(isinstance(cfg.level_refresh_every, int) and cfg.level_refresh_every >= 1, "level_refresh_every",
          "it must be an integer >= 1")

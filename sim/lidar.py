@@ -169,3 +169,52 @@ def lidar(cfg: SimConfig, st: State, g: Geometry) -> tuple[Tensor, Tensor]:
     cls = torch.where(dist == d_border, BORDER, torch.where(dist == d_ant, ANT, torch.where(
         dist == d_bar, BARRIER, torch.where(dist == d_cube, CUBE, MACGUFFIN))))
     return dist, cls
+
+
+def seen_barriers(cfg: SimConfig, st: State, g: Geometry, dist: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
+    """What the team's LiDAR sees of each barrier right now: the part of it between the
+    extreme points where the active ants' rays first hit it, within range.
+
+    A barrier is an axis-aligned box (level generation makes them so). A ray sees barrier k
+    where its first hit is on k (k's hit distance equals the LiDAR's, to 1e-4) within
+    `cfg.lidar_range`. The seen part spans those hit points along each axis, widened to at
+    least the barrier's thickness across, and clipped to the barrier. A barrier no ray sees
+    is inactive. The same information the team's observations hold (each ray's depth and
+    class, from each ant's position and heading), pooled over the team.
+
+    Args:
+        dist: `lidar`'s first-hit distances (A, R, B), where already computed.
+
+    Returns:
+        centre: the seen parts' centres. Shape: (2, M, B), M = cfg.max_barriers.
+        half: their half extents. Shape: (2, M, B).
+        active: which barriers are seen at all. Shape: (M, B), bool.
+    """
+    ux, uy = ray_directions(cfg, st.ant_dir)  # (A, R, B)
+    if dist is None:
+        dist = lidar(cfg, st, g)[0]
+    frames = box_frames(st) if boxes_only(cfg) else None
+    px, py = st.ant_pos[0][:, None], st.ant_pos[1][:, None]  # (A, 1, B)
+    ray_on = st.ant_active[:, None] & (dist <= cfg.lidar_range)  # (A, R, B)
+    K0 = 1 + cfg.num_cubes
+    centres, halves, actives = [], [], []
+    for k in range(K0, cfg.num_polygons):  # a fixed count of barrier slots
+        t = polygon_hits(cfg, st, g, k, ux, uy, frames)
+        # this ray's first hit is on barrier k (a margin for the compiled LiDAR's own rounding)
+        seen = ray_on & (t <= dist + 1e-4)  # (A, R, B)
+        t = torch.where(seen, t, 0.0)
+        full = st.level.poly_local[:, k].abs().amax(dim=1)  # (2, B) the barrier's half extents
+        thick = full.amin(dim=0)  # (B,)
+        c = st.poly_pos[:, k]  # (2, B)
+        lo, hi = [], []
+        for axis, (p, u) in enumerate(((px, ux), (py, uy))):
+            rel = p + t * u - c[axis]  # (A, R, B) hit points off the centre
+            low = torch.where(seen, rel, math.inf).flatten(0, 1).amin(dim=0)
+            high = torch.where(seen, rel, -math.inf).flatten(0, 1).amax(dim=0)
+            lo.append(torch.minimum(low, -thick).clamp_min(-full[axis]))
+            hi.append(torch.maximum(high, thick).clamp_max(full[axis]))
+        lo, hi = torch.stack(lo), torch.stack(hi)  # (2, B)
+        centres.append(c + (lo + hi) / 2)
+        halves.append((hi - lo) / 2)
+        actives.append(st.level.poly_active[k] & seen.flatten(0, 1).any(dim=0))
+    return torch.stack(centres, 1), torch.stack(halves, 1), torch.stack(actives)

@@ -12,9 +12,14 @@ OBS_LAYOUT is the one place the per-ant observation is defined (R = cfg.lidar_ra
     8+2R             steps remaining                        / max_steps
     9+2R             this ant is active                     1 or 0
     10+2R            agent id (only if cfg.agent_id_obs)    i / (A - 1)
+    then, only if cfg.barrier_memory, 5 per barrier slot m (M = cfg.max_barriers):
+                     seen this episode                      1 or 0
+                     lowest corner of the seen span         forward, left / arena side (40)
+                     highest corner of the seen span        forward, left / arena side (40)
 
 Bearings are egocentric: the angle of the target off the ant's forward direction,
-counter-clockwise positive. An inactive ant's whole row is zero.
+counter-clockwise positive; the memory's corners are in the ant's frame too (forward along
+its heading, left across it), 0 for a slot not seen. An inactive ant's whole row is zero.
 """
 
 from __future__ import annotations
@@ -55,13 +60,49 @@ def _polar(cfg: SimConfig, st: State, target: Tensor) -> tuple[Tensor, Tensor]:
 
 
 def observe(cfg: SimConfig, st: State, g: Geometry) -> Tensor:
-    """Every ant's observation.
+    """Every ant's observation (the state's memory, if any, as `observe_state` would update it).
 
     Returns:
         Shape: (B, A, D), D = cfg.obs_dim, laid out as OBS_LAYOUT.
     """
+    return observe_state(cfg, st, g)[1]
+
+
+def remember(cfg: SimConfig, st: State, g: Geometry, dist: Tensor) -> State:
+    """The state with this step's view of the barriers (`sim.lidar.seen_barriers`; dist is
+    `lidar`'s first-hit distances) added to the team's memory of them."""
+    centre, half, seen = lidar_mod.seen_barriers(cfg, st, g, dist)  # (2, M, B), (M, B)
+    K0 = 1 + cfg.num_cubes
+    had = st.seen_any[K0:]
+    lo = torch.where(had, torch.where(seen, torch.minimum(centre - half, st.seen_lo[:, K0:]), st.seen_lo[:, K0:]),
+                     torch.where(seen, centre - half, 0.0))
+    hi = torch.where(had, torch.where(seen, torch.maximum(centre + half, st.seen_hi[:, K0:]), st.seen_hi[:, K0:]),
+                     torch.where(seen, centre + half, 0.0))
+    return st.replace(seen_lo=torch.cat([st.seen_lo[:, :K0], lo], 1), seen_hi=torch.cat([st.seen_hi[:, :K0], hi], 1),
+                      seen_any=torch.cat([st.seen_any[:K0], had | seen]))
+
+
+def _memory_columns(cfg: SimConfig, st: State) -> list[Tensor]:
+    """The memory's observation numbers, (A, B) each, in OBS_LAYOUT's order."""
+    K0, side = 1 + cfg.num_cubes, 2 * cfg.arena_half
+    c, s = st.ant_dir  # (A, B)
+    cols = []
+    for k in range(K0, cfg.num_polygons):  # a fixed count of barrier slots
+        seen = st.seen_any[k][None].float()  # (1, B)
+        cols.append(seen.expand_as(c))
+        for corner in (st.seen_lo[:, k], st.seen_hi[:, k]):  # (2, B)
+            dx, dy = corner[0][None] - st.ant_pos[0], corner[1][None] - st.ant_pos[1]
+            cols += [(dx * c + dy * s) / side * seen, (-dx * s + dy * c) / side * seen]
+    return cols
+
+
+def observe_state(cfg: SimConfig, st: State, g: Geometry) -> tuple[State, Tensor]:
+    """The state with its memory updated (`remember`, only with cfg.barrier_memory), and every
+    ant's observation of it, (B, A, D) laid out as OBS_LAYOUT."""
     A, B = st.ant_active.shape
     dist, cls = lidar_mod.lidar(cfg, st, g)  # (A, R, B)
+    if cfg.barrier_memory:  # a config constant, not data
+        st = remember(cfg, st, g, dist)
     depth = (dist / cfg.lidar_range).clamp(max=1.0)
     cls = torch.where(dist > cfg.lidar_range, lidar_mod.NONE, cls).float() / (lidar_mod.NUM_CLASSES - 1)
     mg_d, mg_a = _polar(cfg, st, st.poly_pos[:, 0])
@@ -77,8 +118,10 @@ def observe(cfg: SimConfig, st: State, g: Geometry) -> Tensor:
     if cfg.agent_id_obs:
         ids = torch.arange(A, device=active.device, dtype=torch.float32) / max(A - 1, 1)
         parts.append(ids[None, :, None].expand(1, A, B))
+    if cfg.barrier_memory:
+        parts.append(torch.stack(_memory_columns(cfg, st)))
     obs = torch.cat(parts) * active  # (D, A, B); inactive rows are zero
-    return obs.permute(2, 1, 0).contiguous()  # (B, A, D)
+    return st, obs.permute(2, 1, 0).contiguous()  # (B, A, D)
 
 
 def goal_reached(cfg: SimConfig, st: State) -> Tensor:

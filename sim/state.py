@@ -66,6 +66,10 @@ class State:
     prev_dist: Tensor  # (B,) d_{t-1}, MacGuffin-to-goal distance after the last step
     step_count: Tensor  # (B,) int64, steps taken in the current episode
     world_id: Tensor  # (B,) int64, the id that seeds each world's levels
+    seen_lo: Tensor  # (2, K, B) the team's memory (cfg.barrier_memory): lowest x, y of each barrier's
+    #   seen span this episode (sim.lidar.seen_barriers), arena units; only barrier slots are used
+    seen_hi: Tensor  # (2, K, B) highest x, y of the same
+    seen_any: Tensor  # (K, B) bool, whether any of the slot has been seen this episode
 
     def replace(self, **changes) -> "State":
         return dataclasses.replace(self, **changes)
@@ -99,6 +103,9 @@ def state_from_level(level: Level, world_id: Tensor) -> State:
         prev_dist=level.start_dist.clone(),
         step_count=torch.zeros_like(level.episode),
         world_id=world_id,
+        seen_lo=z(2, K, B),
+        seen_hi=z(2, K, B),
+        seen_any=torch.zeros_like(level.poly_active),
     )
 
 

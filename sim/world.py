@@ -55,7 +55,7 @@ def finish_step(cfg: SimConfig, st: State) -> tuple[State, StepOutput]:
     st = st.replace(prev_dist=dist, step_count=count)
     fresh = state_from_level(st.next_level, st.world_id)
     st = where_state(done, fresh, st)
-    obs = observe.observe(cfg, st, physics.polygon_geometry(st))
+    st, obs = observe.observe_state(cfg, st, physics.polygon_geometry(st))
     return st, StepOutput(obs, reward, success, time_out & ~success, done, progress, count)
 
 
@@ -153,7 +153,7 @@ class Sim:
         episode = torch.zeros_like(self.world_id)
         self.state = state_from_level(self._generate(self.world_id, episode), self.world_id)
         self._refresh_next_levels()
-        self.obs = observe.observe(self.cfg, self.state, physics.polygon_geometry(self.state))
+        self.state, self.obs = observe.observe_state(self.cfg, self.state, physics.polygon_geometry(self.state))
         return self.obs
 
     def _refresh_next_levels(self, everywhere: bool = True) -> None:
@@ -237,7 +237,7 @@ class Sim:
             raise ValueError(f"the state holds {st.num_worlds} worlds but this Sim steps {self.num_worlds}.")
         self.state = st
         self._all_stale = True  # a hand-made next level is replaced at the next refresh, as before
-        self.obs = observe.observe(self.cfg, self.state, physics.polygon_geometry(self.state))
+        self.state, self.obs = observe.observe_state(self.cfg, self.state, physics.polygon_geometry(self.state))
         return self.obs
 
     def set_active(self, mask: Tensor) -> None:
@@ -253,7 +253,7 @@ class Sim:
             raise ValueError(f"mask must be a bool tensor of shape ({B}, {A}); got {mask.dtype} {tuple(mask.shape)}.")
         m = mask.to(self.device).T.contiguous()  # (A, B)
         self.state = self.state.replace(ant_active=m)
-        self.obs = observe.observe(self.cfg, self.state, physics.polygon_geometry(self.state))
+        self.state, self.obs = observe.observe_state(self.cfg, self.state, physics.polygon_geometry(self.state))
 
     @property
     def active(self) -> Tensor:

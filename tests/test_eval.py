@@ -276,10 +276,12 @@ def test_reference_policies_by_name_and_a_bad_name_refused():
     st = make_scene(cfg, ants=[(-8.0, -2.0, 0.0), (3.0, 4.0, 1.0), (0.0, -5.0, 2.0)], boxes={0: (0.0, 0.0, 0.3, 3, 3)},
                     goal=(12.0, 3.0))
     obs = TensorDict({"mask": st.ant_active.T}, batch_size=[1])
-    straight, detour = (reference_policy(n, cfg)(obs, st) for n in ("scripted", "detour"))
+    straight, *detours = (reference_policy(n, cfg)(obs, st) for n in ("scripted", "detour", "detour-view",
+                                                                     "detour-memory"))
     assert straight.shape == (1, 3, 3)
-    torch.testing.assert_close(detour, straight)
+    for detour in detours:  # the team's detours too: nothing seen, nothing to go round
+        torch.testing.assert_close(detour, straight)
     r1, r2 = (reference_policy("random", cfg, seed=4)(obs, st) for _ in range(2))
     assert torch.equal(r1, r2) and r1.abs().max() <= 1
-    with pytest.raises(ValueError, match="not one of scripted, detour, random"):
+    with pytest.raises(ValueError, match="not one of scripted, detour, detour-view, detour-memory, random"):
         reference_policy("checkpoint", cfg)

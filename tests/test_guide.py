@@ -6,7 +6,7 @@ import pytest
 import torch
 
 import hive
-from eval.policies import Detour, detour_policy
+from eval.policies import Detour, TeamDetour, detour_policy
 from nets.config import ModelConfig
 from ppo.checkpoint import load_checkpoint, load_policy
 from ppo.config import PPOConfig
@@ -63,6 +63,70 @@ def test_the_detour_rebuilds_its_routes_when_a_reset_brings_new_levels_under_the
     for k, v in fresh.graph.items():
         torch.testing.assert_close(teacher.graph[k], v)
     torch.testing.assert_close(teacher.steer(sim.state)[0], fresh.steer(sim.state)[0])
+
+
+def test_the_team_detour_goes_round_the_end_it_sees_nearer_where_the_level_detour_knows_the_other_is():
+    # A wall at x = 5 from y = -19 to 13; the MacGuffin at y = -1 before it, the goal behind it.
+    # The level's detour goes over the top (14 up, against 18 down). The team, at x = -1.5 from
+    # y = -3 to 3, sees the wall only from y = -9.94 to 9.94 (its outer ants' rays at +-48
+    # degrees; at 60 the wall is beyond range), so the nearer seen end is the lower one. The
+    # route's first vertex is the grown octagon's corner on that end's near side, 2 tan(22.5
+    # degrees) beyond the end (the octagon keeps 2 units off the faces).
+    cfg = SimConfig(num_ants=5, num_cubes=0, max_barriers=1)
+    ants = [(-1.5, -3.0 + 1.5 * i, 0.0) for i in range(5)]
+    st = make_scene(cfg, ants=ants, boxes={0: (1.0, -1.0, 0.0, 3, 3), 1: (5.0, -3.0, 0.0, 0.5, 32.0)}, goal=(10.0, -1.0))
+    level, team = Detour(cfg), TeamDetour(cfg)
+    level.refresh(st.level)
+    team.refresh(st.level)
+    corner = 2 * math.tan(math.pi / 8)
+    assert level.waypoint(st)[:, 0].tolist() == pytest.approx([5 - 2.25, 13 + corner], abs=5e-3)
+    assert team.waypoint(st)[:, 0].tolist() == pytest.approx([5 - 2.25, -(3 + 6.25 * math.tan(0.8 * math.pi / 3)) - corner], abs=5e-3)
+    actions, bends = team.steer(st)
+    assert actions.shape == (1, 5, 3) and bends.tolist() == [True]
+    open_level = make_scene(cfg, ants=ants, boxes={0: (1.0, -1.0, 0.0, 3, 3)}, goal=(10.0, -1.0))
+    torch.testing.assert_close(team.waypoint(open_level), open_level.level.goal_pos)
+
+
+def test_the_team_detour_with_memory_goes_round_what_it_saw_until_its_level_changes():
+    cfg = SimConfig(num_ants=5, num_cubes=0, max_barriers=1)
+    wall = (5.0, -3.0, 0.0, 0.5, 32.0)
+    near = [(-1.5, -3.0 + 1.5 * i, 0.0) for i in range(5)]
+    far = [(-15.0, -3.0 + 1.5 * i, 0.0) for i in range(5)]  # 19.75 from the wall's face: out of range
+    scene = lambda ants, bar: make_scene(cfg, ants=ants, boxes={0: (1.0, -1.0, 0.0, 3, 3), 1: bar},  # noqa: E731
+                                         goal=(10.0, -1.0))
+    view, memory = TeamDetour(cfg), TeamDetour(cfg, memory=True)
+    for team in (view, memory):
+        team.refresh(scene(near, wall).level)
+        team.steer(scene(near, wall))
+    seen = memory.waypoint(scene(near, wall))
+    away = scene(far, wall)  # the same level (the same key), the team out of the wall's range
+    for team in (view, memory):
+        team.refresh(away.level)
+    torch.testing.assert_close(view.waypoint(away), away.level.goal_pos)  # sees nothing: straight on
+    torch.testing.assert_close(memory.waypoint(away), seen)  # remembers the wall's lower seen end
+    moved = scene(far, (5.0, -2.0, 0.0, 0.5, 32.0))  # another level: what was seen is forgotten
+    memory.refresh(moved.level)
+    torch.testing.assert_close(memory.waypoint(moved), moved.level.goal_pos)
+    with pytest.raises(RuntimeError, match="refresh"):
+        TeamDetour(cfg).steer(away)
+
+
+def test_the_team_detour_with_memory_steers_as_by_the_states_own_memory_in_a_world_that_keeps_one():
+    cfg = SimConfig(num_ants=3, num_cubes=1, max_barriers=2, max_steps=12)
+    kept = cfg.replace(barrier_memory=True)
+    sims = {c: Sim(c, 8) for c in (cfg, kept)}
+    teams = {c: TeamDetour(c, memory=True) for c in sims}
+    torch.manual_seed(0)
+    for t in range(15):  # across the time-out at step 12, where every world's memory restarts
+        actions = {}
+        for c, sim in sims.items():
+            teams[c].refresh(sim.state.level)
+            actions[c] = teams[c].steer(sim.state)[0]
+        torch.testing.assert_close(actions[cfg], actions[kept])
+        noise = torch.rand(8, 3, 3) * 0.4 - 0.2
+        for sim in sims.values():
+            sim.step(actions[cfg] + noise)
+    assert sims[kept].state.seen_any.any()
 
 
 def guided_runner(B=6, T=8, only_detours=False, imitate="action"):

@@ -129,3 +129,42 @@ def test_box_slabs_equal_the_edge_planes():
     hits = torch.isfinite(planes)
     assert torch.equal(hits, torch.isfinite(boxes)) and hits.float().mean() > 0.05
     assert torch.allclose(planes[hits], boxes[hits], atol=1e-4)
+
+
+SEEN_CFG = SimConfig(num_ants=2, num_cubes=1, max_barriers=2, lidar_rays=30)  # rays every 12 degrees
+
+
+def seen(st, cfg=SEEN_CFG):
+    return lidar.seen_barriers(cfg, st, physics.polygon_geometry(st))
+
+
+def test_the_team_sees_the_part_of_a_barrier_its_rays_first_hit_within_range():
+    # A vertical barrier 0.5 x 20 at (5, 0) (slot 2); the ant at the origin faces +x. The ray
+    # at angle a meets the face x = 4.75 at t = 4.75 / cos a, y = 4.75 tan a; within range 10
+    # for |a| <= 60 degrees (t = 9.5), not 72 (t = 15.4). So the seen part spans
+    # y = +-4.75 tan 60 = +-8.227 and the barrier's whole thickness.
+    st = make_scene(SEEN_CFG, ants=[(0.0, 0.0, 0.0)], boxes={2: (5.0, 0.0, 0.0, 0.5, 20.0)})
+    centre, half, active = seen(st)
+    assert active[:, 0].tolist() == [True, False]  # slot 3 is empty
+    torch.testing.assert_close(centre[:, 0, 0], torch.tensor([5.0, 0.0]), atol=1e-4, rtol=0)
+    torch.testing.assert_close(half[:, 0, 0], torch.tensor([0.25, 4.75 * math.tan(math.pi / 3)]), atol=1e-4, rtol=0)
+
+
+def test_a_barrier_seen_only_behind_an_occluder_out_of_range_or_by_an_inactive_ant_is_not_seen():
+    # The barrier at x = 5 spans y in [-10, 10]. A cube (1 x 30 wide, slot 1) at x = 2 hides
+    # all of it from the ant at the origin facing +x, but for rays steeper than the cube's end
+    # (y = +-15 at x = 1.5: none within range reaches past it to the barrier).
+    wall = {2: (5.0, 0.0, 0.0, 0.5, 20.0)}
+    hidden = make_scene(SEEN_CFG, ants=[(0.0, 0.0, 0.0)], boxes={1: (2.0, 0.0, 0.0, 1.0, 30.0), **wall})
+    assert not seen(hidden)[2][0, 0]
+    far = make_scene(SEEN_CFG, ants=[(-8.0, 0.0, 0.0)], boxes=wall)  # the face 12.75 away
+    assert not seen(far)[2][0, 0]
+    # A second ant 9 below the first sees down to y = -9 (its ray 0; ray -12 degrees passes
+    # below the barrier's end at -10); an inactive ant at the same spot adds nothing.
+    two = make_scene(SEEN_CFG, ants=[(0.0, 0.0, 0.0), (0.0, -9.0, 0.0)], boxes=wall)
+    centre, half, _ = seen(two)
+    lo, hi = centre[1, 0, 0] - half[1, 0, 0], centre[1, 0, 0] + half[1, 0, 0]
+    assert lo.item() == pytest.approx(-9.0, abs=1e-4) and hi.item() == pytest.approx(8.227, abs=1e-3)
+    two.ant_active[1] = False
+    centre, half, _ = seen(two)
+    assert (centre[1, 0, 0] - half[1, 0, 0]).item() == pytest.approx(-8.227, abs=1e-3)

@@ -214,3 +214,24 @@ def test_bf16_models_train_and_stay_close_to_fp32(model):
     a16.get_output_log_prob(torch.zeros(4, 15)).sum().backward()
     grads = [p.grad for p in a16.parameters()]
     assert all(g is not None and torch.isfinite(g).all() for g in grads)  # every layer trains under bf16
+
+
+def test_a_dead_command_is_reported_and_a_plain_command_cannot_die_that_way():
+    # refine's last LayerNorm shifted far below zero: its ReLU outputs 0 for every input, so the
+    # command is exactly 0 and no gradient reaches the encoder; a bare last Linear has no ReLU.
+    from ppo.train import command_alive
+
+    obs = make_obs(4, 5)
+    for plain in (False, True):
+        actor, _ = models(width=16, heads=2, plain_command=plain)
+        with torch.no_grad():
+            actor.refine[-1 if plain else -2].bias.fill_(-100.0)  # the bare Linear, or the last LayerNorm
+        actor(obs).sum().backward()
+        alive = command_alive(actor)
+        encoder_grad = actor.encoder[0].weight.grad.abs().max().item()
+        if plain:
+            assert alive == 1.0 and encoder_grad > 0
+            assert isinstance(actor.refine[-1], torch.nn.Linear)
+        else:
+            assert alive == 0.0 and encoder_grad == 0.0
+    assert command_alive(models("mlp")[0]) is None

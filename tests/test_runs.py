@@ -75,6 +75,11 @@ def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
     assert "| buckets | hive, discrete actions | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "buckets")])
     make_run(tmp_path, "calm", [row(0, 1.0, 3, 0.0, 1.0)], action_dist="discrete", entropy_coef=0.001)  # only off 0.005
     assert "| calm | hive, discrete actions, entropy 0.001 | 512 x 32 |" in runs_markdown([summarize_run(tmp_path / "calm")])
+    alive = make_run(tmp_path, "alive", [row(0, 1.0, 3, 0.0, 1.0)], action_dist="discrete")
+    cfg = json.loads((alive / "config.json").read_text())
+    cfg["model"]["plain_command"], cfg["sim"]["barrier_memory"] = True, True
+    (alive / "config.json").write_text(json.dumps(cfg))
+    assert "| alive | hive, plain command, discrete actions, barrier memory | 512 x 32 |" in runs_markdown([summarize_run(alive)])
     make_run(tmp_path, "joint", [row(0, 1.0, 3, 0.0, 1.0)], width=128, model="mlp")  # the MLP's width is per ant
     assert "| joint | mlp | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "joint")])
     assert "| alone | hive, no pooling | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "alone")])
