@@ -278,8 +278,8 @@ def run_eval(args: Eval) -> dict:
     if args.seed < 0:
         raise ConfigError(f"--seed ({args.seed}) must be >= 0.")
     if (args.policy == "checkpoint") == (args.ckpt is None):
-        raise ConfigError("give --ckpt (a trained model) or --policy scripted|detour|detour-view|detour-memory|random (a reference), "
-                          "not both or neither.")
+        raise ConfigError("give --ckpt (a trained model) or --policy scripted|detour|detour-view|detour-memory|random "
+                          "(a reference), not both or neither.")
     if args.actions != "mean" and args.ckpt is None:
         raise ConfigError(f"--actions {args.actions} is for a checkpoint's action distribution; give --ckpt with it "
                           "(the reference policies take --actions mean).")
