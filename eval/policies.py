@@ -208,10 +208,7 @@ class TeamDetour(Detour):
             return self._graphs((lo + hi) / 2, (hi - lo) / 2, st.seen_any[K0:], st.level.goal_pos), seen
         centre, half, active = lidar.seen_barriers(self.cfg, st, physics.polygon_geometry(st))
         if self.memory:
-            lo, hi, had = centre - half, centre + half, seen["active"]
-            lo = torch.where(had, torch.where(active, torch.minimum(lo, seen["lo"]), seen["lo"]), lo)
-            hi = torch.where(had, torch.where(active, torch.maximum(hi, seen["hi"]), seen["hi"]), hi)
-            active = active | had
+            lo, hi, active = lidar.merge_seen(seen["lo"], seen["hi"], seen["active"], centre, half, active)
             centre, half = (lo + hi) / 2, (hi - lo) / 2
             seen = dict(lo=lo, hi=hi, active=active)
         return self._graphs(centre, half, active, st.level.goal_pos), seen

@@ -218,3 +218,14 @@ def seen_barriers(cfg: SimConfig, st: State, g: Geometry, dist: Tensor | None = 
         halves.append((hi - lo) / 2)
         actives.append(st.level.poly_active[k] & seen.flatten(0, 1).any(dim=0))
     return torch.stack(centres, 1), torch.stack(halves, 1), torch.stack(actives)
+
+
+def merge_seen(lo: Tensor, hi: Tensor, had: Tensor, centre: Tensor, half: Tensor, seen: Tensor
+               ) -> tuple[Tensor, Tensor, Tensor]:
+    """A memory of seen spans (corners lo, hi (2, M, B); had (M, B): anything seen yet) with
+    this step's view (`seen_barriers`' centre, half, seen) added: per barrier the span from
+    the lowest to the highest corner of both; corners stay 0 where nothing was ever seen.
+    Returns (lo, hi, had)."""
+    lo = torch.where(had, torch.where(seen, torch.minimum(centre - half, lo), lo), torch.where(seen, centre - half, 0.0))
+    hi = torch.where(had, torch.where(seen, torch.maximum(centre + half, hi), hi), torch.where(seen, centre + half, 0.0))
+    return lo, hi, had | seen

@@ -73,13 +73,9 @@ def remember(cfg: SimConfig, st: State, g: Geometry, dist: Tensor) -> State:
     `lidar`'s first-hit distances) added to the team's memory of them."""
     centre, half, seen = lidar_mod.seen_barriers(cfg, st, g, dist)  # (2, M, B), (M, B)
     K0 = 1 + cfg.num_cubes
-    had = st.seen_any[K0:]
-    lo = torch.where(had, torch.where(seen, torch.minimum(centre - half, st.seen_lo[:, K0:]), st.seen_lo[:, K0:]),
-                     torch.where(seen, centre - half, 0.0))
-    hi = torch.where(had, torch.where(seen, torch.maximum(centre + half, st.seen_hi[:, K0:]), st.seen_hi[:, K0:]),
-                     torch.where(seen, centre + half, 0.0))
+    lo, hi, had = lidar_mod.merge_seen(st.seen_lo[:, K0:], st.seen_hi[:, K0:], st.seen_any[K0:], centre, half, seen)
     return st.replace(seen_lo=torch.cat([st.seen_lo[:, :K0], lo], 1), seen_hi=torch.cat([st.seen_hi[:, :K0], hi], 1),
-                      seen_any=torch.cat([st.seen_any[:K0], had | seen]))
+                      seen_any=torch.cat([st.seen_any[:K0], had]))
 
 
 def _memory_columns(cfg: SimConfig, st: State) -> list[Tensor]:
