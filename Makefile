@@ -2,8 +2,8 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references train-hive-lstm \
-	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 eval-actions save-run publish table team-size plots render demo clean
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references train-hive-lstm \
+	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -223,6 +223,15 @@ train-hive-2ep-discrete-plaincmd: PRECISION = --no-bf16
 train-hive-2ep-discrete-plaincmd: $(STAMP)
 	$(call train_run,hive-2ep-discrete-plaincmd,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001 --plain-command)
 
+# The best recipe from scratch with the team's memory of the barriers it has seen in each ant's
+# observation (--sim.barrier-memory, 5 numbers per barrier slot) and a command that cannot die
+# (--plain-command): the detour round what the team has seen solves 0.706 of the blocked levels
+# at 5 ants, round what it sees now 0.296, the best model 0.453 (README, "Memory from scratch").
+train-hive-2ep-discrete-memory: ITERS = 12000
+train-hive-2ep-discrete-memory: PRECISION = --no-bf16
+train-hive-2ep-discrete-memory: $(STAMP)
+	$(call train_run,hive-2ep-discrete-memory,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001 --plain-command --sim.barrier-memory)
+
 # The recurrent model with the discrete actions: train-hive-lstm-2ep-cap10 (which met the
 # recurrent targets) with the buckets and entropy bonus of train-hive-2ep-discrete. No std, so no
 # cap. Meant for 120 minutes in fp32; stopped at 10.5M env-steps, still on the curriculum's first
@@ -360,6 +369,18 @@ ablate-pooling-seed2: ITERS = 1453
 ablate-pooling-seed2: SEED = 2
 ablate-pooling-seed2: $(STAMP)
 	$(call train_run,pool-max-seed2,--model hive --pooling max)
+
+# The pooling ablation with live commands: the best recipe (train-hive-2ep-discrete) with
+# --plain-command, whose command cannot die as the LayerNorm + ReLU one did in the ablations above
+# (README, "The dead command"), for mean, max and no pooling, each to iteration 1,250 (1,251
+# iterations, 20.5M env-steps); attention is train-hive-2ep-discrete-plaincmd's model_1250.pt.
+LIVE_FLAGS = --model hive --action-dist discrete --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001 --plain-command
+ablate-pooling-live: ITERS = 1251
+ablate-pooling-live: PRECISION = --no-bf16
+ablate-pooling-live: $(STAMP)
+	$(call train_run,live-mean,$(LIVE_FLAGS) --pooling mean)
+	$(call train_run,live-max,$(LIVE_FLAGS) --pooling max)
+	$(call train_run,live-none,$(LIVE_FLAGS) --pooling none)
 
 # The protocol's levels (1000, seed 5) played with other actions than its greedy means
 # (hive.py eval --actions): name:checkpoint:actions:team sizes, one eval per size (a sampled run's
