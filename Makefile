@@ -226,7 +226,9 @@ train-hive-2ep-discrete-plaincmd: $(STAMP)
 # The best recipe from scratch with the team's memory of the barriers it has seen in each ant's
 # observation (--sim.barrier-memory, 5 numbers per barrier slot) and a command that cannot die
 # (--plain-command): the detour round what the team has seen solves 0.706 of the blocked levels
-# at 5 ants, round what it sees now 0.296, the best model 0.453 (README, "Memory from scratch").
+# at 5 ants, round what it sees now 0.296, the best model 0.453. Meant for 120 minutes in fp32;
+# stopped by hand after 3,056 iterations (50.1M env-steps, 97 min): 0.684 / 0.700, no better than
+# without the memory (README, "What the team sees", "Memory from scratch").
 train-hive-2ep-discrete-memory: ITERS = 12000
 train-hive-2ep-discrete-memory: PRECISION = --no-bf16
 train-hive-2ep-discrete-memory: $(STAMP)
