@@ -204,6 +204,9 @@ train-hive-2ep-block: PRECISION = --no-bf16
 train-hive-2ep-block: $(STAMP)
 	$(call train_run,hive-2ep-block,--model hive --max-std 1.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --sim.blocking-barrier 0.5)
 
+# The best recipe's flags after the model's (the discrete-action runs below share them).
+DISCRETE_RECIPE = --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001
+
 # train-hive-2ep with the original's discrete actions (per ant 4 move amounts x 8 egocentric
 # angles and 5 turns, three categoricals: --action-dist discrete, nets.distribution.AntCategorical)
 # instead of the Gaussian. The Gaussian runs play 4-9 points better sampled than greedy, and the
@@ -214,14 +217,14 @@ train-hive-2ep-block: $(STAMP)
 train-hive-2ep-discrete: ITERS = 12000
 train-hive-2ep-discrete: PRECISION = --no-bf16
 train-hive-2ep-discrete: $(STAMP)
-	$(call train_run,hive-2ep-discrete,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001)
+	$(call train_run,hive-2ep-discrete,--model hive $(DISCRETE_RECIPE))
 
 # The best recipe with a command that cannot die: its refine ends in a bare Linear instead of
 # LayerNorm + ReLU, whose output was exactly zero in most runs above (README, "The dead command").
 train-hive-2ep-discrete-plaincmd: ITERS = 12000
 train-hive-2ep-discrete-plaincmd: PRECISION = --no-bf16
 train-hive-2ep-discrete-plaincmd: $(STAMP)
-	$(call train_run,hive-2ep-discrete-plaincmd,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001 --plain-command)
+	$(call train_run,hive-2ep-discrete-plaincmd,--model hive $(DISCRETE_RECIPE) --plain-command)
 
 # The best recipe from scratch with the team's memory of the barriers it has seen in each ant's
 # observation (--sim.barrier-memory, 5 numbers per barrier slot) and a command that cannot die
@@ -232,7 +235,7 @@ train-hive-2ep-discrete-plaincmd: $(STAMP)
 train-hive-2ep-discrete-memory: ITERS = 12000
 train-hive-2ep-discrete-memory: PRECISION = --no-bf16
 train-hive-2ep-discrete-memory: $(STAMP)
-	$(call train_run,hive-2ep-discrete-memory,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001 --plain-command --sim.barrier-memory)
+	$(call train_run,hive-2ep-discrete-memory,--model hive $(DISCRETE_RECIPE) --plain-command --sim.barrier-memory)
 
 # The recurrent model with the discrete actions: train-hive-lstm-2ep-cap10 (which met the
 # recurrent targets) with the buckets and entropy bonus of train-hive-2ep-discrete. No std, so no
@@ -241,7 +244,7 @@ train-hive-2ep-discrete-memory: $(STAMP)
 train-hive-lstm-2ep-discrete: ITERS = 12000
 train-hive-lstm-2ep-discrete: PRECISION = --no-bf16
 train-hive-lstm-2ep-discrete: $(STAMP)
-	$(call train_run,hive-lstm-2ep-discrete,--model hive-lstm --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001)
+	$(call train_run,hive-lstm-2ep-discrete,--model hive-lstm $(DISCRETE_RECIPE))
 
 # The pooling ablation at the best recipe: train-hive-2ep-discrete with no communication (each
 # ant acts on its own observation). The first ablation, at 23.8M env-steps, found no pooling as
@@ -252,7 +255,7 @@ train-hive-lstm-2ep-discrete: $(STAMP)
 train-hive-2ep-discrete-nopool: ITERS = 12000
 train-hive-2ep-discrete-nopool: PRECISION = --no-bf16
 train-hive-2ep-discrete-nopool: $(STAMP)
-	$(call train_run,hive-2ep-discrete-nopool,--model hive --pooling none --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001)
+	$(call train_run,hive-2ep-discrete-nopool,--model hive --pooling none $(DISCRETE_RECIPE))
 
 # A second seed of the best recipe, train-hive-2ep-discrete with --seed 2: every comparison
 # so far pairs runs on the same evaluation levels (McNemar), which measures the levels' noise,
@@ -262,7 +265,7 @@ train-hive-2ep-discrete-seed2: ITERS = 12000
 train-hive-2ep-discrete-seed2: PRECISION = --no-bf16
 train-hive-2ep-discrete-seed2: SEED = 2
 train-hive-2ep-discrete-seed2: $(STAMP)
-	$(call train_run,hive-2ep-discrete-seed2,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001)
+	$(call train_run,hive-2ep-discrete-seed2,--model hive $(DISCRETE_RECIPE))
 
 # A second seed of the no-pooling run, train-hive-2ep-discrete-nopool with --seed 2, so that the
 # pooling ablation at the best recipe compares two seeds of each (README, "No pooling, a second seed").
@@ -270,7 +273,7 @@ train-hive-2ep-discrete-nopool-seed2: ITERS = 12000
 train-hive-2ep-discrete-nopool-seed2: PRECISION = --no-bf16
 train-hive-2ep-discrete-nopool-seed2: SEED = 2
 train-hive-2ep-discrete-nopool-seed2: $(STAMP)
-	$(call train_run,hive-2ep-discrete-nopool-seed2,--model hive --pooling none --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001)
+	$(call train_run,hive-2ep-discrete-nopool-seed2,--model hive --pooling none $(DISCRETE_RECIPE))
 
 # The best recipe (train-hive-2ep-discrete) guided by the detour reference: after each PPO update,
 # one pass of imitation of the detour's actions in the states where the MacGuffin's route bends
@@ -279,7 +282,7 @@ train-hive-2ep-discrete-nopool-seed2: $(STAMP)
 train-hive-2ep-discrete-guided: ITERS = 12000
 train-hive-2ep-discrete-guided: PRECISION = --no-bf16
 train-hive-2ep-discrete-guided: $(STAMP)
-	$(call train_run,hive-2ep-discrete-guided,--model hive --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001 --guide.teacher detour)
+	$(call train_run,hive-2ep-discrete-guided,--model hive $(DISCRETE_RECIPE) --guide.teacher detour)
 
 # Fine-tuning the best model's final weights for 30 minutes on the paper's levels, guided by the
 # detour at a tenth of the step size above (ft-guided; ft-guided-move imitates the teacher's move
@@ -376,7 +379,7 @@ ablate-pooling-seed2: $(STAMP)
 # --plain-command, whose command cannot die as the LayerNorm + ReLU one did in the ablations above
 # (README, "The dead command"), for mean, max and no pooling, each to iteration 1,250 (1,251
 # iterations, 20.5M env-steps); attention is train-hive-2ep-discrete-plaincmd's model_1250.pt.
-LIVE_FLAGS = --model hive --action-dist discrete --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001 --plain-command
+LIVE_FLAGS = --model hive $(DISCRETE_RECIPE) --plain-command
 ablate-pooling-live: ITERS = 1251
 ablate-pooling-live: PRECISION = --no-bf16
 ablate-pooling-live: $(STAMP)
