@@ -6,11 +6,18 @@ iterations with each phase timed, then one more iteration under FlopCounterMode 
 the networks' FLOPs (matmuls only, as is usual) while MatmulRecorder notes every matmul's
 shapes, and last each of those matmuls timed alone: the time the networks would take if
 nothing but their matmuls cost anything, hence the best GFLOP/s their shapes allow.
+
+The counted iteration runs with the fused RNN kernels off (`counting_flops`): FlopCounterMode
+has no formula for oneDNN's or cuDNN's LSTM, which would count as 0 FLOPs; unfused, the
+LSTM's gate matmuls show as mm and addmm like every other layer's. The timed iterations keep
+the fused kernels.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
+import warnings
 from collections import Counter, defaultdict
 
 import torch
@@ -66,6 +73,17 @@ class MatmulRecorder(TorchDispatchMode):
             if out is not NotImplemented:
                 return out
         return func(*args, **kwargs)
+
+
+@contextlib.contextmanager
+def counting_flops():
+    """FlopCounterMode (yielded) with the fused RNN kernels off, so that an LSTM's matmuls
+    are counted: oneDNN's and cuDNN's LSTM ops have no FLOP formula and would count 0."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="TF32 acceleration on top of oneDNN")  # set with the flags
+        with torch.backends.mkldnn.flags(enabled=False), torch.backends.cudnn.flags(enabled=False), \
+                FlopCounterMode(display=False) as counter:
+            yield counter
 
 
 def matmul_flops(a: Operand, b: Operand) -> int:
@@ -165,7 +183,7 @@ def bench_train(sim: SimConfig, worlds: int, model: ModelConfig, ppo: PPOConfig,
 
     # 4. one more iteration to count the networks' FLOPs and note their matmuls
     alg.actor, alg.critic = alg._raw_actor, alg._raw_critic  # count in eager mode (same FLOPs, compiled or not)
-    with FlopCounterMode(display=False) as counter, MatmulRecorder() as recorder:
+    with counting_flops() as counter, MatmulRecorder() as recorder:
         runner.learn(1)
     flops = counter.get_total_flops()
     network_s = split.get("policy", 0) + split.get("update", 0) + split.get("returns", 0)

@@ -3,10 +3,12 @@ hand-counted shapes, and one tiny benchmark's invariants (no timing is asserted)
 
 import pytest
 import torch
+from tensordict import TensorDict
 from torch.utils.flop_counter import FlopCounterMode
 
 from nets.config import ModelConfig
-from ppo.bench import MatmulRecorder, _factor, bench_train, matmul_flops
+from ppo.bench import MatmulRecorder, _factor, bench_train, counting_flops, matmul_flops
+from ppo.checkpoint import build_models
 from ppo.config import PPOConfig
 from sim.config import SimConfig
 
@@ -43,6 +45,42 @@ def test_a_rebuilt_factor_has_the_recorded_shape_stride_and_dtype():
     assert t.shape == (5, 3) and t.stride() == (1, 5) and t.dtype == torch.bfloat16
     e = _factor(((4, 2), (0, 1)), torch.float32, torch.device("cpu"))  # a broadcast factor becomes dense
     assert e.shape == (4, 2) and e.is_contiguous()
+
+
+def test_an_lstms_matmuls_are_counted_with_the_fused_kernels_off():
+    """oneDNN's fused LSTM has no FLOP formula (0 counted); counting_flops unfuses it.
+    By hand, T steps of N rows, input I, hidden H: forward 2 T N 4H (I + H); backward twice
+    that, less the first step's hidden-state gradient (h0 needs none), 2 N 4H H."""
+    T, N, I, H = 7, 5, 16, 32
+    fused_flag = torch.backends.mkldnn.enabled
+    torch.manual_seed(0)
+    lstm = torch.nn.LSTM(I, H)
+    x = torch.randn(T, N, I, requires_grad=True)
+    with FlopCounterMode(display=False) as fused:
+        lstm(x)[0].sum().backward()
+    assert fused.get_total_flops() == 0  # why counting_flops exists
+    forward = 2 * T * N * 4 * H * (I + H)
+    with counting_flops() as counter:
+        out = lstm(x)[0].sum()
+    assert counter.get_total_flops() == forward
+    with counting_flops() as counter:
+        out.backward()
+    assert counter.get_total_flops() == 2 * forward - 2 * N * 4 * H * H
+    assert torch.backends.mkldnn.enabled == fused_flag  # the flag is restored
+
+
+def test_the_recurrent_critic_counts_its_lstm_step_on_top_of_the_non_recurrent_one():
+    """One rollout step of B worlds: the hive-lstm critic is the hive critic plus one LSTM
+    step over its W-wide command, 2 B 4W (W + W) FLOPs."""
+    A, D, W, B = 3, 70, 16, 4
+    batch = TensorDict({"ants": torch.randn(B, A, D), "mask": torch.ones(B, A, dtype=torch.bool)}, batch_size=[B])
+    counts = {}
+    for model in ("hive", "hive-lstm"):
+        _, critic = build_models(ModelConfig(model=model, width=W, heads=2), A, D)
+        with counting_flops() as counter:
+            critic(batch)
+        counts[model] = counter.get_total_flops()
+    assert counts["hive-lstm"] - counts["hive"] == 2 * B * 4 * W * (W + W)
 
 
 @pytest.mark.parametrize("model", ["hive", "hive-lstm"])
