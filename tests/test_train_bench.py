@@ -58,7 +58,8 @@ def test_an_lstms_matmuls_are_counted_with_the_fused_kernels_off():
     x = torch.randn(T, N, I, requires_grad=True)
     with FlopCounterMode(display=False) as fused:
         lstm(x)[0].sum().backward()
-    assert fused.get_total_flops() == 0  # why counting_flops exists
+    if torch.backends.mkldnn.is_available():  # the fused oneDNN op runs, and counts nothing:
+        assert fused.get_total_flops() == 0  # why counting_flops exists
     forward = 2 * T * N * 4 * H * (I + H)
     with counting_flops() as counter:
         out = lstm(x)[0].sum()
