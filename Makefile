@@ -387,13 +387,15 @@ ablate-pooling-live: $(STAMP)
 	$(call train_run,live-max,$(LIVE_FLAGS) --pooling max)
 	$(call train_run,live-none,$(LIVE_FLAGS) --pooling none)
 
-# A second seed of the ablation's attention run, the same 1,251 iterations: how far apart two
-# seeds of one pooling land, to read the ablation's gaps against.
+# Second seeds of the ablation's attention and max runs, the same 1,251 iterations: how far apart
+# two seeds of one pooling land, to read the ablation's gaps against (a finished run resumes to no
+# more iterations).
 ablate-pooling-live-seed2: ITERS = 1251
 ablate-pooling-live-seed2: PRECISION = --no-bf16
 ablate-pooling-live-seed2: SEED = 2
 ablate-pooling-live-seed2: $(STAMP)
 	$(call train_run,live-attention-seed2,$(LIVE_FLAGS) --pooling attention)
+	$(call train_run,live-max-seed2,$(LIVE_FLAGS) --pooling max)
 
 # The live ablation's table and bars (results/ablation-live.md, .json; results/plots/ablation-live.png):
 # attention is the plain-command run's model_1250.pt, the others their runs' final weights.
