@@ -196,11 +196,13 @@ class Replay:
 class Table:
     """The paper's Table 2 from a set of checkpoints (one per model kind): MLP at 5 ants,
     non-recurrent and recurrent HIVE at 5 and 8, beside the paper's numbers; or, with --kind
-    pooling, the pooling ablation: non-recurrent checkpoints (one per pooling) at 5 and 8 ants."""
+    pooling, the pooling ablation: non-recurrent checkpoints (one or more per pooling, its
+    seeds) at 5 and 8 ants."""
 
     runs: list[str]
-    """Checkpoints: one per model kind (hive, hive-lstm, mlp), or with --kind pooling one
-    non-recurrent HIVE checkpoint per pooling; rows of a missing one say so."""
+    """Checkpoints: one per model kind (hive, hive-lstm, mlp), or with --kind pooling
+    non-recurrent HIVE checkpoints, one or more per pooling (several are its seeds, each
+    with its own line and their mean on another); rows of a missing one say so."""
     kind: Literal["paper", "pooling"] = "paper"
     """paper: Table 2; pooling: the pooling ablation."""
     episodes: int = 1000

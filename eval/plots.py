@@ -103,7 +103,7 @@ def plot_team_size(results: dict[str, list[dict]], out: str | Path, trained_ants
 
 def plot_table(table: dict, out: str | Path) -> Path:
     """Table 2 (eval.table JSON) as paired bars, ours beside the paper's; the pooling ablation's
-    table as bars per pooling, one per team size, with standard-error whiskers."""
+    table as bars per pooling, one per team size (`_plot_ablation`)."""
     if table.get("kind", "paper") == "pooling":
         return _plot_ablation(table, out)
     rows = table["rows"]
@@ -128,21 +128,26 @@ def _finish_bars(fig, ax, x, labels: list[str], fontsize: int, out: str | Path) 
 
 
 def _plot_ablation(table: dict, out: str | Path) -> Path:
-    from eval.table import standard_error
+    """A bar per pooling and team size: its success over all its runs' episodes; with one run a
+    standard-error whisker, with several (its seeds) a dot per run."""
+    from eval.table import pooling_summary, standard_error
 
-    poolings = list(dict.fromkeys(r["pooling"] for r in table["rows"]))
-    labels = {r["pooling"]: r["label"] for r in table["rows"]}
+    summary = pooling_summary(table)
     sizes = sorted({r["ants"] for r in table["rows"]})
-    by = {(r["pooling"], r["ants"]): r["ours"] for r in table["rows"]}
-    x, w = np.arange(len(poolings)), 0.8 / max(len(sizes), 1)
+    x, w = np.arange(len(summary)), 0.8 / max(len(sizes), 1)
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=120)
     for i, a in enumerate(sizes):
-        o = [by.get((p, a)) for p in poolings]
-        rate = [r["success_rate"] if r else np.nan for r in o]
-        err = [standard_error(r["success_rate"], r["episodes"]) if r else 0.0 for r in o]
-        ax.bar(x + (i - (len(sizes) - 1) / 2) * w, rate, w, yerr=err, capsize=3,
-               label=f"{a} ants")
-    return _finish_bars(fig, ax, x, [labels[p] for p in poolings], 8, out)
+        pos = x + (i - (len(sizes) - 1) / 2) * w
+        rate = [s["by_ants"][a]["success_rate"] if a in s["by_ants"] else np.nan for s in summary]
+        err = [standard_error(s["by_ants"][a]["success_rate"], s["by_ants"][a]["episodes"])
+               if a in s["by_ants"] and len(s["runs"]) == 1 else np.nan for s in summary]
+        ax.bar(pos, rate, w, yerr=err, capsize=3, label=f"{a} ants")
+        runs = [(p, r["ours"]["success_rate"]) for p, s in zip(pos, summary) if len(s["runs"]) > 1
+                for r in table["rows"] if r["pooling"] == s["pooling"] and r["ants"] == a and r["ours"]]
+        if runs:
+            ax.scatter([p for p, _ in runs], [v for _, v in runs], s=10, color="black", zorder=3,
+                       label="one run" if i == 0 else None)
+    return _finish_bars(fig, ax, x, [s["label"] for s in summary], 8, out)
 
 
 def snapshot_strip(cfg: SimConfig, states: list[State], steps: list[int], out: str | Path,

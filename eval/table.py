@@ -50,20 +50,30 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def checkpoints_by_pooling(paths: list[str]) -> dict[str, tuple[str, int]]:
-    """{pooling: (checkpoint, training env-steps)} of non-recurrent HIVE checkpoints, one per pooling."""
-    found: dict[str, tuple[str, int]] = {}
+def checkpoints_by_pooling(paths: list[str]) -> dict[str, list[tuple[str, int, str]]]:
+    """{pooling: [(checkpoint, training env-steps, SHA-256), ...]} of non-recurrent HIVE
+    checkpoints, in the order given; several checkpoints of one pooling are its seeds (runs of
+    one recipe)."""
+    found: dict[str, list[tuple[str, int, str]]] = {}
+    seen: dict[str, str] = {}
     for p in paths:
         ckpt = load_checkpoint(p)
         model = configs(ckpt)[0]
         if model.model != "hive":
             raise CheckpointError(f"the pooling ablation compares non-recurrent HIVE checkpoints; {p} is a "
                                   f"{model.model} checkpoint.")
-        if model.pooling in found:
-            raise CheckpointError(f"--runs has two {model.pooling}-pooling checkpoints ({found[model.pooling][0]} "
-                                  f"and {p}); give one per pooling.")
-        found[model.pooling] = (p, int(ckpt["infos"]["hive"].get("env_steps", 0)))
+        sha = file_sha256(p)
+        if sha in seen:
+            raise CheckpointError(f"--runs has the same checkpoint twice ({seen[sha]} and {p}); give each run once.")
+        seen[sha] = p
+        found.setdefault(model.pooling, []).append((p, int(ckpt["infos"]["hive"].get("env_steps", 0)), sha))
     return found
+
+
+def run_label(path: str | Path) -> str:
+    """A checkpoint's short name in tables: its run folder and file, e.g. live-max/latest.pt."""
+    path = Path(path)
+    return f"{path.parent.name}/{path.name}" if path.parent.name else path.name
 
 
 def _reusable(previous: dict | None, kind: str, episodes: int, seed: int) -> dict[str, dict]:
@@ -108,21 +118,52 @@ def build_table(paths: list[str], episodes: int, seed: int, evaluate: Callable[[
 
 def build_ablation(paths: list[str], episodes: int, seed: int, evaluate: Callable[[str, int], dict],
                    previous: dict | None = None) -> dict:
-    """The pooling ablation: each pooling with a checkpoint among ``paths`` (non-recurrent HIVE,
-    one per pooling) at 5 ants and zero-shot at 8; arguments as for ``build_table``."""
+    """The pooling ablation: each pooling with checkpoints among ``paths`` (non-recurrent HIVE;
+    one or several per pooling, its seeds) at 5 ants and zero-shot at 8; arguments as for
+    ``build_table``, except that an earlier row is kept by its checkpoint's SHA-256 and team
+    size, whatever its position. Row keys are ``pooling-ants`` for a pooling's first
+    checkpoint and ``pooling-k-ants`` for its k-th (k >= 2)."""
     ckpts = checkpoints_by_pooling(paths)
-    sha = {pooling: file_sha256(p) for pooling, (p, _) in ckpts.items()}
-    old = _reusable(previous, "pooling", episodes, seed)
+    old = {}
+    for r in _reusable(previous, "pooling", episodes, seed).values():
+        old.setdefault(f"{r['checkpoint_sha256']}-{r['ants']}", r)
     rows = []
     for pooling in POOLINGS:
-        ckpt, env_steps = ckpts.get(pooling, (None, None))
-        for ants in ABLATION_ANTS:
-            key = f"{pooling}-{ants}"
-            ours, reused = _ours(key, ckpt, sha[pooling], ants, old, evaluate) if ckpt else (None, False)
-            rows.append({"key": key, "label": POOLING_LABELS[pooling], "pooling": pooling, "ants": ants, "checkpoint": ckpt,
-                         "checkpoint_sha256": sha.get(pooling), "env_steps": env_steps, "reused": reused,
-                         "ours": ours})
+        runs = ckpts.get(pooling) or [(None, None, None)]
+        for k, (ckpt, env_steps, sha) in enumerate(runs):
+            for ants in ABLATION_ANTS:
+                key = f"{pooling}-{ants}" if k == 0 else f"{pooling}-{k + 1}-{ants}"
+                ours, reused = _ours(f"{sha}-{ants}", ckpt, sha, ants, old, evaluate) if ckpt else (None, False)
+                rows.append({"key": key, "label": POOLING_LABELS[pooling], "pooling": pooling, "ants": ants,
+                             "checkpoint": ckpt, "checkpoint_sha256": sha, "env_steps": env_steps,
+                             "reused": reused, "ours": ours})
     return {"kind": "pooling", "episodes": episodes, "seed": seed, "rows": rows}
+
+
+def pooling_summary(table: dict) -> list[dict]:
+    """Per pooling with at least one evaluated checkpoint, in the table's order: its runs and,
+    per team size, the success rate over all its runs' episodes (its seeds' mean, as every run
+    plays the same episodes), the average time left over them, and the lowest and highest
+    single run's success rate."""
+    out: dict[str, dict] = {}
+    for r in table["rows"]:
+        if r["ours"] is None:
+            continue
+        s = out.setdefault(r["pooling"], {"pooling": r["pooling"], "label": r["label"], "runs": [], "by_ants": {}})
+        if r["checkpoint"] not in s["runs"]:
+            s["runs"].append(r["checkpoint"])
+        a = s["by_ants"].setdefault(r["ants"], {"completed": 0, "episodes": 0, "time_left": 0.0, "rates": []})
+        a["completed"] += r["ours"]["completed"]
+        a["episodes"] += r["ours"]["episodes"]
+        a["time_left"] += r["ours"]["avg_time_left"] * r["ours"]["episodes"]
+        a["rates"].append(r["ours"]["success_rate"])
+    for s in out.values():
+        for a in s["by_ants"].values():
+            a["success_rate"] = a["completed"] / a["episodes"]
+            a["avg_time_left"] = a.pop("time_left") / a["episodes"]
+            rates = a.pop("rates")
+            a["lowest"], a["highest"] = min(rates), max(rates)
+    return list(out.values())
 
 
 def standard_error(rate: float, episodes: int) -> float:
@@ -147,19 +188,36 @@ def to_markdown(table: dict) -> str:
 def _ablation_markdown(table: dict) -> str:
     """One line per pooling (build_ablation's rows come grouped by pooling, team sizes in
     order): its training budget, then success (with its standard error), worlds completed and
-    time left at each team size."""
-    head = "| pooling | env-steps |" + "".join(f" {a} ants: success | worlds | avg. time left |" for a in ABLATION_ANTS)
-    lines = [head, "|---|---|" + "---|---|---|" * len(ABLATION_ANTS)]
+    time left at each team size. With several runs of a pooling (its seeds), one line per run,
+    named, with three decimals, then a line for the pooling over its runs: the success rate
+    over all their episodes with the lowest and highest run's."""
     rows = table["rows"]
-    for i in range(0, len(rows), len(ABLATION_ANTS)):
-        group = rows[i:i + len(ABLATION_ANTS)]
-        if group[0]["ours"] is None:
-            lines.append(f"| {group[0]['label']} | not trained |" + " | | |" * len(group))
+    groups = [rows[i:i + len(ABLATION_ANTS)] for i in range(0, len(rows), len(ABLATION_ANTS))]
+    summary = {s["pooling"]: s for s in pooling_summary(table)}
+    seeds = any(len(s["runs"]) > 1 for s in summary.values())
+    sizes = "".join(f" {a} ants: success | worlds | avg. time left |" for a in ABLATION_ANTS)
+    if not seeds:
+        lines = ["| pooling | env-steps |" + sizes, "|---|---|" + "---|---|---|" * len(ABLATION_ANTS)]
+    else:
+        lines = ["| pooling | run | env-steps |" + sizes, "|---|---|---|" + "---|---|---|" * len(ABLATION_ANTS)]
+    for i, group in enumerate(groups):
+        first = group[0]
+        run = "" if not seeds else f" {run_label(first['checkpoint'])} |" if first["checkpoint"] else " |"
+        if first["ours"] is None:
+            lines.append(f"| {first['label']} |{run} not trained |" + " | | |" * len(group))
             continue
-        cells = "".join(f" {o['success_rate']:.2f} ± {standard_error(o['success_rate'], o['episodes']):.2f} "
+        d = 3 if seeds else 2
+        cells = "".join(f" {o['success_rate']:.{d}f} ± {standard_error(o['success_rate'], o['episodes']):.{d}f} "
                         f"| {o['completed']} / {o['episodes']} | {o['avg_time_left']:.4f} |"
                         for o in (r["ours"] for r in group))
-        lines.append(f"| {group[0]['label']} | {group[0]['env_steps'] / 1e6:.2f}M |" + cells)
+        lines.append(f"| {first['label']} |{run} {first['env_steps'] / 1e6:.2f}M |" + cells)
+        last_of_pooling = i + 1 == len(groups) or groups[i + 1][0]["pooling"] != first["pooling"]
+        s = summary[first["pooling"]]
+        if seeds and last_of_pooling and len(s["runs"]) > 1:
+            cells = "".join(f" **{a['success_rate']:.3f}** ({a['lowest']:.3f}-{a['highest']:.3f}) "
+                            f"| {a['completed']} / {a['episodes']} | {a['avg_time_left']:.4f} |"
+                            for a in (s["by_ants"][n] for n in ABLATION_ANTS))
+            lines.append(f"| **{first['label']}, {len(s['runs'])} runs** | all | |" + cells)
     return "\n".join(lines) + "\n"
 
 
@@ -171,7 +229,11 @@ def write_table(table: dict, out: str | Path) -> tuple[Path, Path]:
     if table.get("kind", "paper") == "pooling":
         head = (f"Pooling ablation: the non-recurrent model with each pooling, {table['episodes']} held-out "
                 f"episodes of up to 1000 steps per cell (evaluation seed {table['seed']}), greedy actions, "
-                f"zero-shot at a team size a model was not trained with; ± is the binomial standard error.\n\n")
+                f"zero-shot at a team size a model was not trained with; ± is the binomial standard error.")
+        if any(len(p["runs"]) > 1 for p in pooling_summary(table)):
+            head += (" A pooling with several runs (its seeds) has one line per run, then a bold line: its success "
+                     "over all its runs' episodes (their mean), with the lowest and highest run's in brackets.")
+        head += "\n\n"
     else:
         head = (f"Table 2: {table['episodes']} held-out episodes of up to 1000 steps per row (evaluation seed "
                 f"{table['seed']}), greedy actions; the paper's numbers are over 1000 episodes.\n\n")

@@ -10,9 +10,9 @@ import hive
 from eval import plots
 from eval.policies import actor_policy, scripted_policy
 from eval.replay import read_entities, read_scalars, record_replay
-from eval.table import PAPER, build_ablation, build_table, standard_error, to_markdown, write_table
+from eval.table import PAPER, build_ablation, build_table, pooling_summary, standard_error, to_markdown, write_table
 from nets.config import ModelConfig
-from ppo.checkpoint import CheckpointError, build_models
+from ppo.checkpoint import CheckpointError, build_models, load_checkpoint, save_atomic
 from sim.config import SimConfig
 from sim.scene import make_scene
 from sim.world import Sim
@@ -192,7 +192,7 @@ def test_ablation_rows_markdown_errors_and_reuse(ckpts, tiny_checkpoint, tmp_pat
     assert json.loads(js_path.read_text()) == table and "Pooling ablation" in md_path.read_text()
     with pytest.raises(CheckpointError, match="compares non-recurrent HIVE checkpoints.*mlp checkpoint"):
         build_ablation([ckpts["mlp"]], 4, 5, evaluate)
-    with pytest.raises(CheckpointError, match="two attention-pooling checkpoints"):
+    with pytest.raises(CheckpointError, match="the same checkpoint twice"):
         build_ablation([ckpts["hive"], ckpts["hive"]], 4, 5, evaluate)
     calls.clear()
     again = build_ablation([ckpts["hive"], mean], 4, 5, evaluate, previous=table)
@@ -203,6 +203,50 @@ def test_ablation_rows_markdown_errors_and_reuse(ckpts, tiny_checkpoint, tmp_pat
     assert calls == [(ckpts["hive"], 5), (ckpts["hive"], 8)]
     assert hive.main(["plot", "--kind", "table", "--inputs", str(js_path), "--out", str(tmp_path / "a.png")]) == 0
     assert (tmp_path / "a.png").stat().st_size > 10_000
+
+
+def test_ablation_with_seeds_rows_summary_and_reuse(ckpts, tiny_checkpoint, tmp_path):
+    """Several checkpoints of one pooling are its seeds: a line each, then their mean over all
+    their episodes; rows are kept by checkpoint, wherever they stood in the earlier table."""
+    mean = tiny_checkpoint("hive", 5, QUICK, pooling="mean")
+    second = tmp_path / "seed2" / "latest.pt"  # a second attention run: the same weights, another file
+    second.parent.mkdir()
+    ck = load_checkpoint(ckpts["hive"])
+    ck["infos"]["hive"]["env_steps"] = 16
+    save_atomic(ck, second)
+    rates = {(ckpts["hive"], 5): (3, 0.5), (ckpts["hive"], 8): (2, 0.25), (str(second), 5): (1, 0.75),
+             (str(second), 8): (4, 0.0), (mean, 5): (0, 1.0), (mean, 8): (4, 0.5)}
+    calls = []
+
+    def evaluate(ckpt, ants):
+        calls.append((ckpt, ants))
+        done, left = rates[(ckpt, ants)]
+        return {"success_rate": done / 4, "completed": done, "episodes": 4, "avg_time_left": left}
+
+    table = build_ablation([ckpts["hive"], mean, str(second)], 4, 5, evaluate)
+    assert [r["key"] for r in table["rows"] if r["ours"]] == \
+        ["attention-5", "attention-8", "attention-2-5", "attention-2-8", "mean-5", "mean-8"]
+    assert table["rows"][2]["env_steps"] == 16
+    att, mn = pooling_summary(table)
+    assert att["runs"] == [ckpts["hive"], str(second)] and mn["runs"] == [mean]
+    # attention at 5 ants: (3 + 1) / 8 episodes, time left (0.5 * 4 + 0.75 * 4) / 8; at 8: 6 / 8, 0.125
+    assert att["by_ants"][5] == {"completed": 4, "episodes": 8, "success_rate": 0.5, "avg_time_left": 0.625,
+                                 "lowest": 0.25, "highest": 0.75}
+    assert att["by_ants"][8]["success_rate"] == 0.75 and att["by_ants"][8]["avg_time_left"] == 0.125
+    assert (att["by_ants"][8]["lowest"], att["by_ants"][8]["highest"]) == (0.5, 1.0)
+    md = to_markdown(table)
+    assert "| attention (HIVE) | seed2/latest.pt | 0.00M | 0.250 ± 0.217 | 1 / 4 | 0.7500 | 1.000 ± 0.000 | 4 / 4 " \
+           "| 0.0000 |" in md
+    assert "| **attention (HIVE), 2 runs** | all | | **0.500** (0.250-0.750) | 4 / 8 | 0.6250 | **0.750** " \
+           "(0.500-1.000) | 6 / 8 | 0.1250 |" in md
+    assert "mean (CommNet), 1 runs" not in md and "| max | | not trained |" in md
+    md_path, js_path = write_table(table, tmp_path / "abl")
+    assert "bold line" in md_path.read_text()
+    calls.clear()
+    again = build_ablation([str(second), ckpts["hive"]], 4, 5, evaluate, previous=table)  # the seeds swapped
+    assert calls == [] and [r["ours"]["completed"] for r in again["rows"] if r["ours"]] == [1, 4, 3, 2]
+    assert hive.main(["plot", "--kind", "table", "--inputs", str(js_path), "--out", str(tmp_path / "s.png")]) == 0
+    assert (tmp_path / "s.png").stat().st_size > 10_000
 
 
 def test_ablation_cli_writes_its_own_table_by_default(ckpts, tiny_checkpoint, tmp_path, monkeypatch, capsys):
