@@ -399,13 +399,15 @@ ablate-pooling-live-seed2: $(STAMP)
 	$(call train_run,live-mean-seed2,$(LIVE_FLAGS) --pooling mean)
 	$(call train_run,live-none-seed2,$(LIVE_FLAGS) --pooling none)
 
-# Third seeds of attention and no pooling, the paper's contrast (communication or none).
+# Third seeds: attention and no pooling first (the paper's contrast, communication or none), then mean and max.
 ablate-pooling-live-seed3: ITERS = 1251
 ablate-pooling-live-seed3: PRECISION = --no-bf16
 ablate-pooling-live-seed3: SEED = 3
 ablate-pooling-live-seed3: $(STAMP)
 	$(call train_run,live-attention-seed3,$(LIVE_FLAGS) --pooling attention)
 	$(call train_run,live-none-seed3,$(LIVE_FLAGS) --pooling none)
+	$(call train_run,live-mean-seed3,$(LIVE_FLAGS) --pooling mean)
+	$(call train_run,live-max-seed3,$(LIVE_FLAGS) --pooling max)
 
 # The live ablation's table and bars (results/ablation-live.md, .json; results/plots/ablation-live.png),
 # every seed of each pooling: attention's first is the plain-command run's model_1250.pt, the others
@@ -413,7 +415,7 @@ ablate-pooling-live-seed3: $(STAMP)
 LIVE_CKPTS = results/runs/hive-2ep-discrete-plaincmd/model_1250.pt results/runs/live-mean/latest.pt \
 	results/runs/live-max/latest.pt results/runs/live-none/latest.pt \
 	$(foreach p,attention mean max none,results/runs/live-$(p)-seed2/latest.pt) \
-	$(foreach p,attention none,results/runs/live-$(p)-seed3/latest.pt)
+	$(foreach p,attention none mean max,results/runs/live-$(p)-seed3/latest.pt)
 table-ablation-live: $(STAMP)
 	$(PY) hive.py table --kind pooling --runs $(LIVE_CKPTS) --episodes $(EPISODES) --out results/ablation-live
 	$(PY) hive.py plot --kind table --inputs results/ablation-live.json --out results/plots/ablation-live.png

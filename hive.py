@@ -202,7 +202,8 @@ class Table:
     runs: list[str]
     """Checkpoints: one per model kind (hive, hive-lstm, mlp), or with --kind pooling
     non-recurrent HIVE checkpoints, one or more per pooling (several are its seeds, each
-    with its own line and their mean on another); rows of a missing one say so."""
+    with its own line and their mean on another, and each pooling is compared with attention
+    across seeds: Welch's and the paired t by training seed); rows of a missing one say so."""
     kind: Literal["paper", "pooling"] = "paper"
     """paper: Table 2; pooling: the pooling ablation."""
     episodes: int = 1000

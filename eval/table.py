@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 from typing import Callable
 
+from eval.seeds import compare_seeds
 from nets.pooling import POOLINGS
 from ppo.checkpoint import CheckpointError, configs, load_checkpoint
 
@@ -50,11 +51,11 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def checkpoints_by_pooling(paths: list[str]) -> dict[str, list[tuple[str, int, str]]]:
-    """{pooling: [(checkpoint, training env-steps, SHA-256), ...]} of non-recurrent HIVE
+def checkpoints_by_pooling(paths: list[str]) -> dict[str, list[tuple[str, int, str, int | None]]]:
+    """{pooling: [(checkpoint, training env-steps, SHA-256, training seed), ...]} of non-recurrent HIVE
     checkpoints, in the order given; several checkpoints of one pooling are its seeds (runs of
     one recipe)."""
-    found: dict[str, list[tuple[str, int, str]]] = {}
+    found: dict[str, list[tuple[str, int, str, int | None]]] = {}
     seen: dict[str, str] = {}
     for p in paths:
         ckpt = load_checkpoint(p)
@@ -66,7 +67,8 @@ def checkpoints_by_pooling(paths: list[str]) -> dict[str, list[tuple[str, int, s
         if sha in seen:
             raise CheckpointError(f"--runs has the same checkpoint twice ({seen[sha]} and {p}); give each run once.")
         seen[sha] = p
-        found.setdefault(model.pooling, []).append((p, int(ckpt["infos"]["hive"].get("env_steps", 0)), sha))
+        info = ckpt["infos"]["hive"]
+        found.setdefault(model.pooling, []).append((p, int(info.get("env_steps", 0)), sha, info.get("seed")))
     return found
 
 
@@ -122,21 +124,22 @@ def build_ablation(paths: list[str], episodes: int, seed: int, evaluate: Callabl
     one or several per pooling, its seeds) at 5 ants and zero-shot at 8; arguments as for
     ``build_table``, except that an earlier row is kept by its checkpoint's SHA-256 and team
     size, whatever its position. Row keys are ``pooling-ants`` for a pooling's first
-    checkpoint and ``pooling-k-ants`` for its k-th (k >= 2)."""
+    checkpoint and ``pooling-k-ants`` for its k-th (k >= 2); each row names the training seed
+    its checkpoint was trained with (``train_seed``), which pairs runs across poolings."""
     ckpts = checkpoints_by_pooling(paths)
     old = {}
     for r in _reusable(previous, "pooling", episodes, seed).values():
         old.setdefault(f"{r['checkpoint_sha256']}-{r['ants']}", r)
     rows = []
     for pooling in POOLINGS:
-        runs = ckpts.get(pooling) or [(None, None, None)]
-        for k, (ckpt, env_steps, sha) in enumerate(runs):
+        runs = ckpts.get(pooling) or [(None, None, None, None)]
+        for k, (ckpt, env_steps, sha, train_seed) in enumerate(runs):
             for ants in ABLATION_ANTS:
                 key = f"{pooling}-{ants}" if k == 0 else f"{pooling}-{k + 1}-{ants}"
                 ours, reused = _ours(f"{sha}-{ants}", ckpt, sha, ants, old, evaluate) if ckpt else (None, False)
                 rows.append({"key": key, "label": POOLING_LABELS[pooling], "pooling": pooling, "ants": ants,
                              "checkpoint": ckpt, "checkpoint_sha256": sha, "env_steps": env_steps,
-                             "reused": reused, "ours": ours})
+                             "train_seed": train_seed, "reused": reused, "ours": ours})
     return {"kind": "pooling", "episodes": episodes, "seed": seed, "rows": rows}
 
 
@@ -164,6 +167,55 @@ def pooling_summary(table: dict) -> list[dict]:
             rates = a.pop("rates")
             a["lowest"], a["highest"] = min(rates), max(rates)
     return list(out.values())
+
+
+def seed_comparison(table: dict, reference: str = "attention") -> dict[int, list[dict]]:
+    """{team size: eval.seeds.compare_seeds of each pooling's runs against ``reference``'s},
+    each run's success rate one sample, paired by the training seed in its checkpoint; {}
+    unless ``reference`` and some other pooling were evaluated and one of them has two runs."""
+    runs: dict[int, dict[str, list]] = {}
+    for r in table["rows"]:
+        if r["ours"] is not None:
+            runs.setdefault(r["ants"], {}).setdefault(r["pooling"], []).append(
+                (r.get("train_seed"), r["ours"]["success_rate"]))
+    out = {}
+    for ants, by_pooling in runs.items():
+        if reference in by_pooling and len(by_pooling) > 1 and max(map(len, by_pooling.values())) > 1:
+            out[ants] = compare_seeds(by_pooling, reference)
+    return out
+
+
+def _seeds_markdown(table: dict, reference: str = "attention") -> str:
+    """The across-seeds table (``seed_comparison``) with a sentence on how to read it; "" when
+    there is nothing to compare."""
+    comparison = seed_comparison(table, reference)
+    if not comparison:
+        return ""
+
+    def test(c: dict | None, extra: str) -> str:
+        if c is None:
+            return " | |"
+        lo, hi = c["interval"]
+        return f" {c['t']:+.2f} ({extra}) | {lo:+.3f} to {hi:+.3f} |"
+
+    lines = ["", f"Across seeds, each run's success rate one sample: a pooling's runs' mean ± their standard "
+             f"deviation; the difference of means from {POOLING_LABELS[reference]} (positive where the pooling "
+             f"does better), Welch's t over all runs (degrees of freedom) and the paired t over the training "
+             f"seeds both have (how many), each with its 95% interval from Student's t.", "",
+             "| pooling | ants | runs | mean ± sd | difference | Welch's t (df) | 95% interval | paired t (seeds) "
+             "| 95% interval |", "|---|---|---|---|---|---|---|---|---|"]
+    for ants in ABLATION_ANTS:
+        for c in comparison.get(ants, []):
+            sd = f" ± {c['sd']:.3f}" if c["sd"] is not None else ""
+            row = f"| {POOLING_LABELS[c['name']]} | {ants} | {c['runs']} | {c['mean']:.3f}{sd} |"
+            if c["name"] == reference:
+                lines.append(row + " | | | | |")
+                continue
+            w, p = c["welch"], c["paired"]
+            diff = c["mean"] - next(x["mean"] for x in comparison[ants] if x["name"] == reference)
+            lines.append(row + f" {diff:+.3f} |" + test(w, f"{w['df']:.1f}" if w else "")
+                         + test(p, str(p["n"]) if p else ""))
+    return "\n".join(lines) + "\n"
 
 
 def standard_error(rate: float, episodes: int) -> float:
@@ -218,7 +270,7 @@ def _ablation_markdown(table: dict) -> str:
                             f"| {a['completed']} / {a['episodes']} | {a['avg_time_left']:.4f} |"
                             for a in (s["by_ants"][n] for n in ABLATION_ANTS))
             lines.append(f"| **{first['label']}, {len(s['runs'])} runs** | all | |" + cells)
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n" + _seeds_markdown(table)
 
 
 def write_table(table: dict, out: str | Path) -> tuple[Path, Path]:

@@ -212,7 +212,8 @@ def test_ablation_with_seeds_rows_summary_and_reuse(ckpts, tiny_checkpoint, tmp_
     second = tmp_path / "seed2" / "latest.pt"  # a second attention run: the same weights, another file
     second.parent.mkdir()
     ck = load_checkpoint(ckpts["hive"])
-    ck["infos"]["hive"]["env_steps"] = 16
+    first_seed = ck["infos"]["hive"]["seed"]
+    ck["infos"]["hive"]["env_steps"], ck["infos"]["hive"]["seed"] = 16, first_seed + 6
     save_atomic(ck, second)
     rates = {(ckpts["hive"], 5): (3, 0.5), (ckpts["hive"], 8): (2, 0.25), (str(second), 5): (1, 0.75),
              (str(second), 8): (4, 0.0), (mean, 5): (0, 1.0), (mean, 8): (4, 0.5)}
@@ -227,6 +228,7 @@ def test_ablation_with_seeds_rows_summary_and_reuse(ckpts, tiny_checkpoint, tmp_
     assert [r["key"] for r in table["rows"] if r["ours"]] == \
         ["attention-5", "attention-8", "attention-2-5", "attention-2-8", "mean-5", "mean-8"]
     assert table["rows"][2]["env_steps"] == 16
+    assert [r["train_seed"] for r in table["rows"][:4]] == [first_seed] * 2 + [first_seed + 6] * 2
     att, mn = pooling_summary(table)
     assert att["runs"] == [ckpts["hive"], str(second)] and mn["runs"] == [mean]
     # attention at 5 ants: (3 + 1) / 8 episodes, time left (0.5 * 4 + 0.75 * 4) / 8; at 8: 6 / 8, 0.125
@@ -240,6 +242,10 @@ def test_ablation_with_seeds_rows_summary_and_reuse(ckpts, tiny_checkpoint, tmp_
     assert "| **attention (HIVE), 2 runs** | all | | **0.500** (0.250-0.750) | 4 / 8 | 0.6250 | **0.750** " \
            "(0.500-1.000) | 6 / 8 | 0.1250 |" in md
     assert "mean (CommNet), 1 runs" not in md and "| max | | not trained |" in md
+    # across seeds at 5 ants: attention's runs 0.75 and 0.25 (sd 0.354); mean's one run 0.0, so
+    # no Welch's t, and the one seed it shares with attention is too few for a paired t
+    assert "| attention (HIVE) | 5 | 2 | 0.500 ± 0.354 | | | | | |" in md
+    assert "| mean (CommNet) | 5 | 1 | 0.000 | -0.500 | | | | |" in md
     md_path, js_path = write_table(table, tmp_path / "abl")
     assert "bold line" in md_path.read_text()
     calls.clear()
