@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 .PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references train-hive-lstm \
-	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live ablate-pooling-live-seed2 ablate-pooling-live-seed3 table-ablation-live eval-actions save-run publish table team-size plots render demo clean
+	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live table-ablation-live eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -387,35 +387,29 @@ ablate-pooling-live: $(STAMP)
 	$(call train_run,live-max,$(LIVE_FLAGS) --pooling max)
 	$(call train_run,live-none,$(LIVE_FLAGS) --pooling none)
 
-# Second seeds of the ablation's four runs, the same 1,251 iterations: how far apart
-# two seeds of one pooling land, to read the ablation's gaps against (a finished run resumes to no
-# more iterations).
-ablate-pooling-live-seed2: ITERS = 1251
-ablate-pooling-live-seed2: PRECISION = --no-bf16
-ablate-pooling-live-seed2: SEED = 2
-ablate-pooling-live-seed2: $(STAMP)
-	$(call train_run,live-attention-seed2,$(LIVE_FLAGS) --pooling attention)
-	$(call train_run,live-max-seed2,$(LIVE_FLAGS) --pooling max)
-	$(call train_run,live-mean-seed2,$(LIVE_FLAGS) --pooling mean)
-	$(call train_run,live-none-seed2,$(LIVE_FLAGS) --pooling none)
-
-# Third seeds: attention and no pooling first (the paper's contrast, communication or none), then mean and max.
-ablate-pooling-live-seed3: ITERS = 1251
-ablate-pooling-live-seed3: PRECISION = --no-bf16
-ablate-pooling-live-seed3: SEED = 3
-ablate-pooling-live-seed3: $(STAMP)
-	$(call train_run,live-attention-seed3,$(LIVE_FLAGS) --pooling attention)
-	$(call train_run,live-none-seed3,$(LIVE_FLAGS) --pooling none)
-	$(call train_run,live-mean-seed3,$(LIVE_FLAGS) --pooling mean)
-	$(call train_run,live-max-seed3,$(LIVE_FLAGS) --pooling max)
+# Further seeds of all four runs, the same 1,251 iterations: `make ablate-pooling-live-seedN`
+# trains seed N of attention and no pooling (the paper's contrast, communication or none), then
+# mean and max; how far apart the seeds of one pooling land is what the ablation's gaps are read
+# against. A finished run resumes to no more iterations. (A pattern rule, so these targets are not
+# in .PHONY: make skips pattern rules for phony targets.)
+ablate-pooling-live-seed%: ITERS = 1251
+ablate-pooling-live-seed%: PRECISION = --no-bf16
+ablate-pooling-live-seed%: SEED = $*
+ablate-pooling-live-seed%: $(STAMP)
+	$(call train_run,live-attention-seed$*,$(LIVE_FLAGS) --pooling attention)
+	$(call train_run,live-none-seed$*,$(LIVE_FLAGS) --pooling none)
+	$(call train_run,live-mean-seed$*,$(LIVE_FLAGS) --pooling mean)
+	$(call train_run,live-max-seed$*,$(LIVE_FLAGS) --pooling max)
 
 # The live ablation's table and bars (results/ablation-live.md, .json; results/plots/ablation-live.png),
 # every seed of each pooling: attention's first is the plain-command run's model_1250.pt, the others
-# their runs' final weights.
+# their runs' final weights. Seed 4 has attention and no pooling only: `make ablate-pooling-live-seed4`
+# would go on to mean and max, which were not trained.
 LIVE_CKPTS = results/runs/hive-2ep-discrete-plaincmd/model_1250.pt results/runs/live-mean/latest.pt \
 	results/runs/live-max/latest.pt results/runs/live-none/latest.pt \
 	$(foreach p,attention mean max none,results/runs/live-$(p)-seed2/latest.pt) \
-	$(foreach p,attention none mean max,results/runs/live-$(p)-seed3/latest.pt)
+	$(foreach p,attention none mean max,results/runs/live-$(p)-seed3/latest.pt) \
+	$(foreach p,attention none,results/runs/live-$(p)-seed4/latest.pt)
 table-ablation-live: $(STAMP)
 	$(PY) hive.py table --kind pooling --runs $(LIVE_CKPTS) --episodes $(EPISODES) --out results/ablation-live
 	$(PY) hive.py plot --kind table --inputs results/ablation-live.json --out results/plots/ablation-live.png
