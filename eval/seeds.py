@@ -119,7 +119,7 @@ def compare_seeds(runs: dict[str, list[tuple[int | None, float]]], reference: st
     """Each recipe against ``reference``, its runs given as {recipe: [(training seed, success)]}.
 
     Returns, per recipe in the given order: its runs' count, mean and standard deviation
-    (None with one run), and, for the others, Welch's comparison of all runs and the paired
+    (None with one run), and, for the others, the difference of means, Welch's comparison of all runs and the paired
     one over the seeds that each of the two has exactly once (``welch`` / ``paired``: None where
     undefined); differences are recipe minus reference, positive where the recipe does better."""
     if reference not in runs:
@@ -130,6 +130,7 @@ def compare_seeds(runs: dict[str, list[tuple[int | None, float]]], reference: st
         return {s: r for s, r in rs if s is not None and seeds.count(s) == 1}
 
     ref_rates, ref_seeds = [r for _, r in runs[reference]], by_seed(runs[reference])
+    ref_mean = sum(ref_rates) / len(ref_rates)
     out = []
     for name, rs in runs.items():
         rates = [r for _, r in rs]
@@ -138,6 +139,7 @@ def compare_seeds(runs: dict[str, list[tuple[int | None, float]]], reference: st
         if name != reference:
             mine = by_seed(rs)
             common = [s for s in mine if s in ref_seeds]
+            row["difference"] = row["mean"] - ref_mean
             row["welch"] = welch(rates, ref_rates, level)
             row["paired"] = paired([mine[s] for s in common], [ref_seeds[s] for s in common], level)
         out.append(row)

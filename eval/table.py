@@ -212,8 +212,7 @@ def _seeds_markdown(table: dict, reference: str = "attention") -> str:
                 lines.append(row + " | | | | |")
                 continue
             w, p = c["welch"], c["paired"]
-            diff = c["mean"] - next(x["mean"] for x in comparison[ants] if x["name"] == reference)
-            lines.append(row + f" {diff:+.3f} |" + test(w, f"{w['df']:.1f}" if w else "")
+            lines.append(row + f" {c['difference']:+.3f} |" + test(w, f"{w['df']:.1f}" if w else "")
                          + test(p, str(p["n"]) if p else ""))
     return "\n".join(lines) + "\n"
 

@@ -51,6 +51,7 @@ def test_compare_seeds_pairs_only_seeds_both_have_once():
     assert (att["runs"], att["mean"], att["sd"]) == (3, pytest.approx(0.7), pytest.approx(0.1))
     assert "welch" not in att and none["runs"] == 4 and none["mean"] == pytest.approx(0.55)
     assert none["welch"]["df"] > 0 and none["welch"]["difference"] == pytest.approx(0.55 - 0.7)
+    assert none["difference"] == pytest.approx(0.55 - 0.7) and "difference" not in att
     # paired over seeds 1 and 2: differences -0.1 and 0.0, mean -0.05, sd 0.0707, t = -1 with one degree of freedom
     assert none["paired"]["n"] == 2 and none["paired"]["t"] == pytest.approx(-1.0)
     assert compare_seeds({"a": [(None, 0.5)], "b": [(1, 0.4)]}, "a")[1]["paired"] is None
