@@ -403,11 +403,13 @@ ablate-pooling-live-seed%: $(STAMP)
 
 # The live ablation's table and bars (results/ablation-live.md, .json; results/plots/ablation-live.png),
 # every seed of each pooling: attention's first is the plain-command run's model_1250.pt, the others
-# their runs' final weights.
+# their runs' final weights. Seed 5 has attention and no pooling only (make ablate-pooling-live-seed5
+# was stopped before its mean run).
 LIVE_CKPTS = results/runs/hive-2ep-discrete-plaincmd/model_1250.pt results/runs/live-mean/latest.pt \
 	results/runs/live-max/latest.pt results/runs/live-none/latest.pt \
 	$(foreach p,attention mean max none,results/runs/live-$(p)-seed2/latest.pt) \
-	$(foreach s,3 4,$(foreach p,attention none mean max,results/runs/live-$(p)-seed$(s)/latest.pt))
+	$(foreach s,3 4,$(foreach p,attention none mean max,results/runs/live-$(p)-seed$(s)/latest.pt)) \
+	$(foreach p,attention none,results/runs/live-$(p)-seed5/latest.pt)
 table-ablation-live: $(STAMP)
 	$(PY) hive.py table --kind pooling --runs $(LIVE_CKPTS) --episodes $(EPISODES) --out results/ablation-live
 	$(PY) hive.py plot --kind table --inputs results/ablation-live.json --out results/plots/ablation-live.png

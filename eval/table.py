@@ -196,7 +196,7 @@ def _seeds_markdown(table: dict, reference: str = "attention") -> str:
         if c is None:
             return " | |"
         lo, hi = c["interval"]
-        return f" {c['t']:+.2f} ({extra}) | {lo:+.3f} to {hi:+.3f} |"
+        return f" {signed(c['t'], 2)} ({extra}) | {signed(lo)} to {signed(hi)} |"
 
     lines = ["", f"Across seeds, each run's success rate one sample: a pooling's runs' mean ± their standard "
              f"deviation; the difference of means from {POOLING_LABELS[reference]} (positive where the pooling "
@@ -212,9 +212,15 @@ def _seeds_markdown(table: dict, reference: str = "attention") -> str:
                 lines.append(row + " | | | | |")
                 continue
             w, p = c["welch"], c["paired"]
-            lines.append(row + f" {c['difference']:+.3f} |" + test(w, f"{w['df']:.1f}" if w else "")
+            lines.append(row + f" {signed(c['difference'])} |" + test(w, f"{w['df']:.1f}" if w else "")
                          + test(p, str(p["n"]) if p else ""))
     return "\n".join(lines) + "\n"
+
+
+def signed(x: float, digits: int = 3) -> str:
+    """``x`` with its sign, to ``digits`` places; one that rounds to zero has none (0.000, not -0.000)."""
+    text = f"{x:+.{digits}f}"
+    return text[1:] if float(text) == 0 else text
 
 
 def standard_error(rate: float, episodes: int) -> float:

@@ -33,6 +33,8 @@ from sim.config import ConfigError, SimConfig
 from sim.env import HiveEnv
 
 TRAIN_SEED_LIMIT = 1_000_000
+# what a checkpoint's infos say of the run's progress (HiveRunner.save), beside the run's configuration
+PROGRESS_KEYS = ("format", "iteration", "env_steps", "wall_s", "curriculum_stage")
 """Training level seeds are below this; evaluation seeds lie above it (eval.protocol)."""
 
 
@@ -446,7 +448,8 @@ def train(args: TrainArgs) -> Path:
     is_main = rank == 0
     if is_main:
         run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "config.json").write_text(json.dumps({**info, "iterations": args.iterations}, indent=2) + "\n")
+        config = {k: v for k, v in info.items() if k not in PROGRESS_KEYS}  # a resumed checkpoint's progress is not config
+        (run_dir / "config.json").write_text(json.dumps({**config, "iterations": args.iterations}, indent=2) + "\n")
         if ckpt is None:  # a fresh run: rows a killed attempt wrote before its first checkpoint go
             _prune_metrics(run_dir / "metrics.jsonl", -1)
         with open(run_dir / "command.txt", "a" if ckpt is not None else "w") as f:

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from eval.seeds import betainc, compare_seeds, paired, t_cdf, t_quantile, welch
-from eval.table import seed_comparison, to_markdown
+from eval.table import seed_comparison, signed, to_markdown
 
 
 def test_incomplete_beta_and_student_t_match_closed_forms_and_tables():
@@ -87,3 +87,8 @@ def test_ablation_markdown_compares_seeds_against_attention():
     assert comparison[8][1]["paired"]["t"] == pytest.approx(-1.0)
     one_run = {**table, "rows": [r for r in rows if r["train_seed"] == 1]}
     assert seed_comparison(one_run) == {} and "Across seeds" not in to_markdown(one_run)
+
+
+def test_signed_numbers_that_round_to_zero_carry_no_sign():
+    assert [signed(x) for x in (-0.0003, 0.0004, 0.0, -0.0006, 0.25)] == ["0.000", "0.000", "0.000", "-0.001", "+0.250"]
+    assert signed(-0.004, 2) == "0.00" and signed(-0.006, 2) == "-0.01"

@@ -44,6 +44,8 @@ def test_train_saves_resumes_and_continues_the_optimizer(tmp_path):
     r = train(tmp_path, "--run", "t", "--iterations", "3", "--resume")
     assert r.returncode == 0, r.stderr[-2000:]
     assert "resuming run 't' after iteration 1" in r.stdout
+    config = json.loads((run / "config.json").read_text())  # the resumed checkpoint's progress is not config
+    assert config["iterations"] == 3 and config["seed"] == 0 and not {"iteration", "wall_s", "env_steps"} & set(config)
     third = load_checkpoint(run / "latest.pt")
     assert third["iter"] == 2 and third["infos"]["hive"]["env_steps"] == 3 * 8 * 4
     steps = lambda c: max(int(s["step"]) for s in c["optimizer_state_dict"]["state"].values())
