@@ -33,9 +33,9 @@ from sim.config import ConfigError, SimConfig
 from sim.env import HiveEnv
 
 TRAIN_SEED_LIMIT = 1_000_000
-# what a checkpoint's infos say of the run's progress (HiveRunner.save), beside the run's configuration
-PROGRESS_KEYS = ("format", "iteration", "env_steps", "wall_s", "curriculum_stage")
 """Training level seeds are below this; evaluation seeds lie above it (eval.protocol)."""
+PROGRESS_KEYS = ("format", "iteration", "env_steps", "wall_s", "curriculum_stage")
+"""What a checkpoint's infos say of the run's progress (HiveRunner.save), beside its configuration."""
 
 
 @dataclass
