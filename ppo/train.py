@@ -35,7 +35,8 @@ from sim.env import HiveEnv
 TRAIN_SEED_LIMIT = 1_000_000
 """Training level seeds are below this; evaluation seeds lie above it (eval.protocol)."""
 PROGRESS_KEYS = ("format", "iteration", "env_steps", "wall_s", "curriculum_stage")
-"""What a checkpoint's infos say of the run's progress (HiveRunner.save), beside its configuration."""
+"""What a checkpoint's infos say of the run's progress (HiveRunner.save writes them in this order), beside its
+configuration; config.json leaves them out."""
 
 
 @dataclass
@@ -216,9 +217,8 @@ class HiveRunner(OnPolicyRunner):
     def save(self, path: str, infos: dict | None = None) -> None:
         saved = self.alg.save()
         saved["iter"] = self.current_learning_iteration
-        saved["infos"] = {"hive": {**self.info, "format": FORMAT, "iteration": self.current_learning_iteration,
-                                   "env_steps": self.env_steps, "wall_s": self.wall_s,
-                                   "curriculum_stage": self.curriculum.stage}}
+        progress = (FORMAT, self.current_learning_iteration, self.env_steps, self.wall_s, self.curriculum.stage)
+        saved["infos"] = {"hive": {**self.info, **dict(zip(PROGRESS_KEYS, progress, strict=True))}}
         if self.ema is not None:
             saved["ema"] = self.ema.state_dict()
         save_atomic(saved, path)
