@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live table-ablation-live eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -85,7 +85,7 @@ train-hive-lstm: $(STAMP)
 # The issue's 2 hours from scratch in fp32 (on a CPU without AVX-512 BF16 or AMX, fp32 is the
 # fast precision), the action std capped at 1 so that it cannot run away: the non-recurrent
 # model trains until 120 min of training wall time (summed over resumes) or 5,000 iterations
-# (README, "The 2 hours from scratch"; 3,454 iterations, 56.6M env-steps on the AMD EPYC).
+# (RESULTS.md, "The 2 hours from scratch"; 3,454 iterations, 56.6M env-steps on the AMD EPYC).
 train-hive-2h: ITERS = 5000
 train-hive-2h: PRECISION = --no-bf16
 train-hive-2h: $(STAMP)
@@ -93,21 +93,21 @@ train-hive-2h: $(STAMP)
 
 # train-hive-2h for 100 minutes, with the std's cap lowered from 1 to 0.1 between 50% and 80%
 # of them (log-linear, then held), so that the greedy means the protocol plays are what the last
-# part of training acted by, and with a running weight average (README, "Greedy and sampled actions").
+# part of training acted by, and with a running weight average (RESULTS.md, "Greedy and sampled actions").
 train-hive-anneal: ITERS = 5000
 train-hive-anneal: PRECISION = --no-bf16
 train-hive-anneal: $(STAMP)
 	$(call train_run,hive-anneal,--model hive --max-std 1.0 --max-minutes 100 --ema 0.996 --anneal-std 0.1 --anneal-window 0.5 0.8)
 
 # train-hive-2h for 100 minutes with 2 PPO epochs instead of 4 (half the update's cost per
-# iteration, so more env-steps in the time), and a running weight average (README, "Two epochs").
+# iteration, so more env-steps in the time), and a running weight average (RESULTS.md, "Two epochs").
 train-hive-2ep: ITERS = 8000
 train-hive-2ep: PRECISION = --no-bf16
 train-hive-2ep: $(STAMP)
 	$(call train_run,hive-2ep,--model hive --max-std 1.0 --max-minutes 100 --ema 0.996 --ppo.epochs 2)
 
 # train-hive-2ep for the full 120 minutes in bf16 (the default precision, fast on a CPU with
-# AVX-512 BF16 or AMX; on one without, pass PRECISION=--no-bf16) (README, "Two epochs for the full 2 hours").
+# AVX-512 BF16 or AMX; on one without, pass PRECISION=--no-bf16) (RESULTS.md, "Two epochs for the full 2 hours").
 train-hive-2ep-2h: ITERS = 12000
 train-hive-2ep-2h: $(STAMP)
 	$(call train_run,hive-2ep-2h,--model hive --max-std 1.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2)
@@ -115,7 +115,7 @@ train-hive-2ep-2h: $(STAMP)
 # The recurrent model's 2 hours from scratch in fp32, as train-hive-2h but with the std left
 # free (capped, the recurrent model learned far more slowly: train-hive-lstm-maxstd) and a
 # running weight average kept (--ema 0.996: a mean age of about 250 iterations), evaluated beside
-# the final weights and the mean of the last 21 checkpoints (README, "The recurrent model's 2
+# the final weights and the mean of the last 21 checkpoints (RESULTS.md, "The recurrent model's 2
 # hours from scratch").
 train-hive-lstm-2h: ITERS = 5000
 train-hive-lstm-2h: PRECISION = --no-bf16
@@ -123,7 +123,7 @@ train-hive-lstm-2h: $(STAMP)
 	$(call train_run,hive-lstm-2h,--model hive-lstm --max-minutes 120 --ema 0.996)
 
 # train-hive-lstm-2h with 2 PPO epochs instead of 4, as train-hive-2ep did for the non-recurrent
-# model (README, "Two epochs for the recurrent model": its free std ran away and the greedy policy collapsed).
+# model (RESULTS.md, "Two epochs for the recurrent model": its free std ran away and the greedy policy collapsed).
 train-hive-lstm-2ep: ITERS = 8000
 train-hive-lstm-2ep: PRECISION = --no-bf16
 train-hive-lstm-2ep: $(STAMP)
@@ -131,14 +131,14 @@ train-hive-lstm-2ep: $(STAMP)
 
 # train-hive-lstm-2ep with the action std capped at 10 instead of left free, between the cap of 1
 # (train-hive-lstm-maxstd: learned far more slowly) and none (train-hive-lstm-2ep: the std ran
-# away and the greedy policy collapsed) (README, "Two epochs for the recurrent model, std capped at 10").
+# away and the greedy policy collapsed) (RESULTS.md, "Two epochs for the recurrent model, std capped at 10").
 train-hive-lstm-2ep-cap10: ITERS = 8000
 train-hive-lstm-2ep-cap10: PRECISION = --no-bf16
 train-hive-lstm-2ep-cap10: $(STAMP)
 	$(call train_run,hive-lstm-2ep-cap10,--model hive-lstm --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2)
 
 # train-hive-2ep with the action std capped at 10 instead of 1, the cap that let the recurrent model
-# meet its targets (train-hive-lstm-2ep-cap10), for the full 120 minutes in fp32 (README, "Two
+# meet its targets (train-hive-lstm-2ep-cap10), for the full 120 minutes in fp32 (RESULTS.md, "Two
 # epochs for the non-recurrent model, std capped at 10").
 train-hive-2ep-cap10: ITERS = 12000
 train-hive-2ep-cap10: PRECISION = --no-bf16
@@ -149,7 +149,7 @@ train-hive-2ep-cap10: $(STAMP)
 # (--sim.progress-distance path, as train-hive-path) instead of the paper's straight line, for the
 # full 120 minutes in fp32: the blocked levels hold the 2-epoch runs' training success near 0.75,
 # and the straight-line reward pays nothing for carrying the MacGuffin round a barrier; evaluation
-# is unchanged (README, "Two epochs with the progress measured round the barriers").
+# is unchanged (RESULTS.md, "Two epochs with the progress measured round the barriers").
 train-hive-2ep-path: ITERS = 12000
 train-hive-2ep-path: PRECISION = --no-bf16
 train-hive-2ep-path: $(STAMP)
@@ -157,7 +157,7 @@ train-hive-2ep-path: $(STAMP)
 
 # train-hive-2ep at the paper's width, 128 (ours is 64 elsewhere), for 105 minutes in fp32: every
 # 2-epoch run's training success levels off near 0.75 whatever its std cap, precision or env-steps,
-# so is it the model's size? (README, "Two epochs at the paper's width").
+# so is it the model's size? (RESULTS.md, "Two epochs at the paper's width").
 train-hive-2ep-w128: ITERS = 12000
 train-hive-2ep-w128: PRECISION = --no-bf16
 train-hive-2ep-w128: WIDTH = 128
@@ -166,7 +166,7 @@ train-hive-2ep-w128: $(STAMP)
 
 # train-hive-2ep with Adam's step size fixed at 1e-3 instead of adapted to the KL: the adaptive
 # schedule held it at a median of 3e-3 to 1e-2 in every 2-epoch run, whose training success levels
-# off near 0.75 (the original's is fixed at 1e-4); 100 minutes in fp32 as train-hive-2ep (README,
+# off near 0.75 (the original's is fixed at 1e-4); 100 minutes in fp32 as train-hive-2ep (RESULTS.md,
 # "Two epochs with a fixed learning rate").
 train-hive-2ep-lr1e-3: ITERS = 8000
 train-hive-2ep-lr1e-3: PRECISION = --no-bf16
@@ -178,7 +178,7 @@ train-hive-2ep-lr1e-3: $(STAMP)
 # blocked levels hold every 2-epoch run near 0.75, and their failures end pushed against a barrier
 # or a wall: a detour first costs straight-line progress that only pays back after it, which a
 # discount of 0.99 (a horizon of about 100 steps) weighs against; 100 minutes in fp32 as
-# train-hive-2ep (README, "Two epochs with the discount 0.995").
+# train-hive-2ep (RESULTS.md, "Two epochs with the discount 0.995").
 train-hive-2ep-g995: ITERS = 8000
 train-hive-2ep-g995: PRECISION = --no-bf16
 train-hive-2ep-g995: $(STAMP)
@@ -188,7 +188,7 @@ train-hive-2ep-g995: $(STAMP)
 # blocked levels, pushing the MacGuffin into a barrier, more often the longer the barrier (up to
 # 30 units), and from its middle a 10-unit ray sees neither end. A sensor change, so it is outside
 # the paper's observation (evaluation keeps the trained range, on the paper's levels); the full
-# 120 minutes in fp32 (README, "Two epochs with a 20-unit LiDAR").
+# 120 minutes in fp32 (RESULTS.md, "Two epochs with a 20-unit LiDAR").
 train-hive-2ep-lidar20: ITERS = 12000
 train-hive-2ep-lidar20: PRECISION = --no-bf16
 train-hive-2ep-lidar20: $(STAMP)
@@ -198,7 +198,7 @@ train-hive-2ep-lidar20: $(STAMP)
 # MacGuffin's straight line to the goal (--sim.blocking-barrier 0.5, as train-hive-block under
 # the older recipe; the curriculum holds them back until the paper's levels): no change of
 # recipe, sensor or reward moved the 2-epoch runs' blocked levels, so train on more of them.
-# The full 120 minutes in fp32 (README, "Two epochs on more blocked levels").
+# The full 120 minutes in fp32 (RESULTS.md, "Two epochs on more blocked levels").
 train-hive-2ep-block: ITERS = 12000
 train-hive-2ep-block: PRECISION = --no-bf16
 train-hive-2ep-block: $(STAMP)
@@ -212,15 +212,15 @@ DISCRETE_RECIPE = --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epo
 # instead of the Gaussian. The Gaussian runs play 4-9 points better sampled than greedy, and the
 # original trained and played with these buckets. The entropy bonus is 0.001, not 0.005: at its
 # cap the Gaussian's entropy is constant, so the bonus stops acting on it, while on categoricals
-# it always pulls toward uniform (a first try at 0.005 stayed near uniform, README). The full
-# 120 minutes in fp32 (README, "Two epochs with the original's discrete actions").
+# it always pulls toward uniform (a first try at 0.005 stayed near uniform, RESULTS.md). The full
+# 120 minutes in fp32 (RESULTS.md, "Two epochs with the original's discrete actions").
 train-hive-2ep-discrete: ITERS = 12000
 train-hive-2ep-discrete: PRECISION = --no-bf16
 train-hive-2ep-discrete: $(STAMP)
 	$(call train_run,hive-2ep-discrete,--model hive $(DISCRETE_RECIPE))
 
 # The best recipe with a command that cannot die: its refine ends in a bare Linear instead of
-# LayerNorm + ReLU, whose output was exactly zero in most runs above (README, "The dead command").
+# LayerNorm + ReLU, whose output was exactly zero in most runs above (RESULTS.md, "The dead command").
 train-hive-2ep-discrete-plaincmd: ITERS = 12000
 train-hive-2ep-discrete-plaincmd: PRECISION = --no-bf16
 train-hive-2ep-discrete-plaincmd: $(STAMP)
@@ -231,7 +231,7 @@ train-hive-2ep-discrete-plaincmd: $(STAMP)
 # (--plain-command): the detour round what the team has seen solves 0.706 of the blocked levels
 # at 5 ants, round what it sees now 0.296, the best model 0.453. Meant for 120 minutes in fp32;
 # stopped by hand after 3,056 iterations (50.1M env-steps, 97 min): 0.684 / 0.700, no better than
-# without the memory (README, "What the team sees", "Memory from scratch").
+# without the memory (RESULTS.md, "What the team sees", "Memory from scratch").
 train-hive-2ep-discrete-memory: ITERS = 12000
 train-hive-2ep-discrete-memory: PRECISION = --no-bf16
 train-hive-2ep-discrete-memory: $(STAMP)
@@ -240,7 +240,7 @@ train-hive-2ep-discrete-memory: $(STAMP)
 # The recurrent model with the discrete actions: train-hive-lstm-2ep-cap10 (which met the
 # recurrent targets) with the buckets and entropy bonus of train-hive-2ep-discrete. No std, so no
 # cap. Meant for 120 minutes in fp32; stopped at 10.5M env-steps, still on the curriculum's first
-# stage (README, "The recurrent model with discrete actions").
+# stage (RESULTS.md, "The recurrent model with discrete actions").
 train-hive-lstm-2ep-discrete: ITERS = 12000
 train-hive-lstm-2ep-discrete: PRECISION = --no-bf16
 train-hive-lstm-2ep-discrete: $(STAMP)
@@ -251,7 +251,7 @@ train-hive-lstm-2ep-discrete: $(STAMP)
 # good as attention; this asks it again of a better-trained model, at equal env-steps. Meant for
 # 120 minutes in fp32: stopped after iteration 4,500 (73.7M env-steps, 100 min), the attention
 # run's checkpoint it is compared with, then continued to the 120 minutes (86.9M env-steps) in a
-# later session (README, "No pooling at the best recipe").
+# later session (RESULTS.md, "No pooling at the best recipe").
 train-hive-2ep-discrete-nopool: ITERS = 12000
 train-hive-2ep-discrete-nopool: PRECISION = --no-bf16
 train-hive-2ep-discrete-nopool: $(STAMP)
@@ -260,15 +260,26 @@ train-hive-2ep-discrete-nopool: $(STAMP)
 # A second seed of the best recipe, train-hive-2ep-discrete with --seed 2: every comparison
 # so far pairs runs on the same evaluation levels (McNemar), which measures the levels' noise,
 # not the training seed's. 102.8M env-steps in 120 min in fp32, 4-18 points behind seed 1 at its
-# checkpoints (README, "A second seed of the best recipe").
+# checkpoints (RESULTS.md, "A second seed of the best recipe").
 train-hive-2ep-discrete-seed2: ITERS = 12000
 train-hive-2ep-discrete-seed2: PRECISION = --no-bf16
 train-hive-2ep-discrete-seed2: SEED = 2
 train-hive-2ep-discrete-seed2: $(STAMP)
 	$(call train_run,hive-2ep-discrete-seed2,--model hive $(DISCRETE_RECIPE))
 
+# The joint MLP baseline with the best recipe (train-hive-2ep-discrete's flags: discrete actions,
+# 2 epochs, a running weight average, 120 minutes in fp32), so that the best-inside-2-hours table
+# compares the three models at one recipe and one time budget (RESULTS.md, "The joint MLP at the
+# best recipe"). Its width is the original's, 5 x 128 per layer (ModelConfig.mlp_width_per_ant).
+# Stopped after 929 iterations (15.2M env-steps, 64 min) still on the curriculum's first stage,
+# training success 0.11: 0.001 on the protocol; the make target resumes it from logs/.
+train-mlp-2ep-discrete: ITERS = 12000
+train-mlp-2ep-discrete: PRECISION = --no-bf16
+train-mlp-2ep-discrete: $(STAMP)
+	$(call train_run,mlp-2ep-discrete,--model mlp $(DISCRETE_RECIPE))
+
 # A second seed of the no-pooling run, train-hive-2ep-discrete-nopool with --seed 2, so that the
-# pooling ablation at the best recipe compares two seeds of each (README, "No pooling, a second seed").
+# pooling ablation at the best recipe compares two seeds of each (RESULTS.md, "No pooling, a second seed").
 train-hive-2ep-discrete-nopool-seed2: ITERS = 12000
 train-hive-2ep-discrete-nopool-seed2: PRECISION = --no-bf16
 train-hive-2ep-discrete-nopool-seed2: SEED = 2
@@ -278,7 +289,7 @@ train-hive-2ep-discrete-nopool-seed2: $(STAMP)
 # The best recipe (train-hive-2ep-discrete) guided by the detour reference: after each PPO update,
 # one pass of imitation of the detour's actions in the states where the MacGuffin's route bends
 # round a barrier, its step size falling from 1e-3 to 0 between 50% and 80% of the 120 minutes
-# (ppo.guide; README, "Guided by the detour").
+# (ppo.guide; RESULTS.md, "Guided by the detour").
 train-hive-2ep-discrete-guided: ITERS = 12000
 train-hive-2ep-discrete-guided: PRECISION = --no-bf16
 train-hive-2ep-discrete-guided: $(STAMP)
@@ -287,7 +298,7 @@ train-hive-2ep-discrete-guided: $(STAMP)
 # Fine-tuning the best model's final weights for 30 minutes on the paper's levels, guided by the
 # detour at a tenth of the step size above (ft-guided; ft-guided-move imitates the teacher's move
 # and not its turn), and the same without the guide (ft-control): whether imitation teaches a
-# trained team the detour (README, "Guided by the detour").
+# trained team the detour (RESULTS.md, "Guided by the detour").
 FT_FLAGS = --init-from results/runs/hive-2ep-discrete/latest.pt --model hive --action-dist discrete --width 64 \
 	--no-bf16 --ppo.epochs 2 --ppo.entropy-coef 0.001 --ants 5 --worlds 512 --iterations 12000 --seed 3 --max-minutes 30
 train-ft-guided: $(STAMP)
@@ -300,7 +311,7 @@ train-ft-control: $(STAMP)
 	$(PY) hive.py train --run ft-control $(FT_FLAGS) $$([ -f logs/ft-control/latest.pt ] && echo --resume)
 # The same 30 minutes with the team's memory of the barriers it has seen in each ant's observation
 # (--sim.barrier-memory; the base's weights get zero columns for the new numbers): whether a team
-# that can remember where a barrier ends learns the detour (README, "What the team sees").
+# that can remember where a barrier ends learns the detour (RESULTS.md, "What the team sees").
 train-ft-memory: $(STAMP)
 	$(PY) hive.py train --run ft-memory $(FT_FLAGS) --sim.barrier-memory $$([ -f logs/ft-memory/latest.pt ] && echo --resume)
 # ... and guided by the detour round what the team has seen, which that observation holds: a
@@ -313,7 +324,7 @@ train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
 
 # A second round: the non-recurrent and the recurrent model with the action std capped at 1
-# (README, "Why it falls short"); the same flags otherwise, at train-hive's budget (1,453
+# (RESULTS.md, "Why Table 2's models fall short"); the same flags otherwise, at train-hive's budget (1,453
 # iterations, 23.8M env-steps).
 train-hive-maxstd: ITERS = 1453
 train-hive-maxstd: $(STAMP)
@@ -324,14 +335,14 @@ train-hive-lstm-maxstd: $(STAMP)
 	$(call train_run,hive-lstm-maxstd,--model hive-lstm --max-std 1.0)
 
 # A third round: the non-recurrent model with the original's discount, gamma 0.998 (ours is
-# 0.99), the rest as train-hive, at its budget (README, "Why it falls short").
+# 0.99), the rest as train-hive, at its budget (RESULTS.md, "Why Table 2's models fall short").
 train-hive-gamma: ITERS = 1453
 train-hive-gamma: $(STAMP)
 	$(call train_run,hive-gamma,--model hive --ppo.gamma 0.998)
 
 # A fourth round: the non-recurrent model with 4x the worlds and half the rollout per
 # iteration (2048 x 16 = 2x the samples per update, minibatches of the same 4096 samples),
-# at train-hive's budget: 727 iterations x 32,768 = 23.8M env-steps (README, "Why it falls short").
+# at train-hive's budget: 727 iterations x 32,768 = 23.8M env-steps (RESULTS.md, "Why Table 2's models fall short").
 train-hive-batch: ITERS = 727
 train-hive-batch: WORLDS = 2048
 train-hive-batch: $(STAMP)
@@ -339,8 +350,8 @@ train-hive-batch: $(STAMP)
 
 # A fifth round: the non-recurrent model with the progress reward measured along the
 # shortest path round the barriers (--sim.progress-distance path, sim/path.py) instead of
-# the paper's straight line; evaluation is unchanged. train-hive's budget (README, "Why it
-# falls short").
+# the paper's straight line; evaluation is unchanged. train-hive's budget (RESULTS.md, "Why Table 2's
+# models fall short").
 train-hive-path: ITERS = 1453
 train-hive-path: $(STAMP)
 	$(call train_run,hive-path,--model hive --sim.progress-distance path)
@@ -377,7 +388,7 @@ ablate-pooling-seed2: $(STAMP)
 
 # The pooling ablation with live commands: the best recipe (train-hive-2ep-discrete) with
 # --plain-command, whose command cannot die as the LayerNorm + ReLU one did in the ablations above
-# (README, "The dead command"), for mean, max and no pooling, each to iteration 1,250 (1,251
+# (RESULTS.md, "The dead command"), for mean, max and no pooling, each to iteration 1,250 (1,251
 # iterations, 20.5M env-steps); attention is train-hive-2ep-discrete-plaincmd's model_1250.pt.
 LIVE_FLAGS = --model hive $(DISCRETE_RECIPE) --plain-command
 ablate-pooling-live: ITERS = 1251
@@ -403,13 +414,11 @@ ablate-pooling-live-seed%: $(STAMP)
 
 # The live ablation's table and bars (results/ablation-live.md, .json; results/plots/ablation-live.png),
 # every seed of each pooling: attention's first is the plain-command run's model_1250.pt, the others
-# their runs' final weights. Seed 5 has attention and no pooling only (make ablate-pooling-live-seed5
-# was stopped before its mean run).
+# their runs' final weights; five seeds of each.
 LIVE_CKPTS = results/runs/hive-2ep-discrete-plaincmd/model_1250.pt results/runs/live-mean/latest.pt \
 	results/runs/live-max/latest.pt results/runs/live-none/latest.pt \
 	$(foreach p,attention mean max none,results/runs/live-$(p)-seed2/latest.pt) \
-	$(foreach s,3 4,$(foreach p,attention none mean max,results/runs/live-$(p)-seed$(s)/latest.pt)) \
-	$(foreach p,attention none,results/runs/live-$(p)-seed5/latest.pt)
+	$(foreach s,3 4 5,$(foreach p,attention none mean max,results/runs/live-$(p)-seed$(s)/latest.pt))
 table-ablation-live: $(STAMP)
 	$(PY) hive.py table --kind pooling --runs $(LIVE_CKPTS) --episodes $(EPISODES) --out results/ablation-live
 	$(PY) hive.py plot --kind table --inputs results/ablation-live.json --out results/plots/ablation-live.png
@@ -417,7 +426,7 @@ table-ablation-live: $(STAMP)
 # The protocol's levels (1000, seed 5) played with other actions than its greedy means
 # (hive.py eval --actions): name:checkpoint:actions:team sizes, one eval per size (a sampled run's
 # noise depends on the world's ant slots, so sizes are not batched), written to
-# results/eval/<name>-<actions>_ants<A>.json and _episodes.jsonl (README, "Greedy and sampled actions").
+# results/eval/<name>-<actions>_ants<A>.json and _episodes.jsonl (RESULTS.md, "Greedy and sampled actions").
 ACTION_EVALS ?= \
 	hive-anneal:results/runs/hive-anneal/latest.pt:mean,sample:5,8 \
 	hive-anneal-ema:results/runs/hive-anneal/ema_2643.pt:mean,sample:5,8 \
@@ -455,7 +464,7 @@ eval-actions: $(STAMP)
 # The references that play without learning, on the protocol's levels: the straight push, the
 # detour (the same push along the shortest route round the barriers, reading the level) and the
 # detour round only what the team's LiDAR sees now or has seen this episode, at 5 and 8 ants
-# (README, "What the world allows", "What the team sees").
+# (RESULTS.md, "What the world allows", "What the team sees").
 eval-references: $(STAMP)
 	@mkdir -p results/eval
 	@for p in scripted detour detour-view detour-memory; do for a in 5 8; do out=results/eval/$${p}_ants$${a}; echo "$$p, $$a ants -> $$out.json"; \
@@ -493,7 +502,7 @@ table: $(STAMP)
 
 # Success against team size (1 to 16 ants), TEAM_EPISODES per size, for each name:checkpoint of
 # TEAM_MODELS: the shipped HIVE models and the best runs of each kind inside the 2 hours
-# (README, "Team size"; TEAM_MODELS=hive-lstm:results/checkpoints/hive-lstm.pt redoes one only).
+# (RESULTS.md, "Team size"; TEAM_MODELS=hive-lstm:results/checkpoints/hive-lstm.pt redoes one only).
 TEAM_EPISODES ?= 200
 TEAM_MODELS ?= hive:results/checkpoints/hive.pt hive-lstm:results/checkpoints/hive-lstm.pt \
 	hive-2ep:results/runs/hive-2ep/latest.pt hive-2ep-discrete:results/runs/hive-2ep-discrete/latest.pt \
@@ -503,7 +512,7 @@ team-size: $(STAMP)
 	for spec in $(TEAM_MODELS); do name=$${spec%%:*}; ckpt=$${spec#*:}; [ -f $$ckpt ] && $(PY) hive.py eval \
 		--ckpt $$ckpt --ants 1-16 --episodes $(TEAM_EPISODES) --json > results/eval/team_size_$$name.json; done; true
 
-# The README's figures from the committed results.
+# The README's and RESULTS.md's figures from the committed results.
 plots: $(STAMP)
 	$(PY) hive.py runs --inputs $(wildcard results/runs/*) --last 100 --out results/runs.md
 	$(PY) hive.py plot --kind curves --inputs $(wildcard results/runs/*) --smooth 10 --out results/plots/curves.png
