@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live table-ablation-live eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -221,14 +221,44 @@ train-hive-2ep-discrete: $(STAMP)
 
 # The best recipe with a command that cannot die: its refine ends in a bare Linear instead of
 # LayerNorm + ReLU, whose output was exactly zero in most runs above (RESULTS.md, "The dead command").
+# Refine's hidden ReLU then kept only 1-2 of its 64 units (RESULTS.md, "The constant command").
 train-hive-2ep-discrete-plaincmd: ITERS = 12000
 train-hive-2ep-discrete-plaincmd: PRECISION = --no-bf16
 train-hive-2ep-discrete-plaincmd: $(STAMP)
 	$(call train_run,hive-2ep-discrete-plaincmd,--model hive $(DISCRETE_RECIPE) --plain-command)
 
+# The best recipe with a command that can neither die nor stay constant: --plain-command ends
+# refine in a bare Linear, and a leak (LeakyReLU, slope 0.01) in refine's hidden layer keeps a
+# gradient below zero, where that layer's ReLU died in every plain-command run with pooling, so
+# that the command was its last Linear's bias for every input (RESULTS.md, "The constant command").
+# Stopped at iteration 130 (2.1M env-steps): the command's part of the ants' heads had shrunk to
+# nothing by iteration 25 all the same, under the adapted rate (RESULTS.md, "A leaky command").
+train-hive-2ep-discrete-leaky: ITERS = 12000
+train-hive-2ep-discrete-leaky: PRECISION = --no-bf16
+train-hive-2ep-discrete-leaky: $(STAMP)
+	$(call train_run,hive-2ep-discrete-leaky,--model hive $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01)
+
+# train-hive-2ep-discrete-leaky with Adam's rate fixed at 1e-3 (as train-hive-2ep-lr1e-3, the one
+# run whose command kept varying): with the adapted rate the leaky command's part of the ants' heads
+# shrank from 0.13 of the own observation's spread at iteration 0 to 0.0005 by iteration 25; with
+# the rate fixed it grew to 0.14 by iteration 1,000. Stopped at 20.5M env-steps (0.696 / 0.741),
+# to be continued to its 120 minutes (RESULTS.md, "A leaky command").
+train-hive-2ep-discrete-leaky-lr1e-3: ITERS = 12000
+train-hive-2ep-discrete-leaky-lr1e-3: PRECISION = --no-bf16
+train-hive-2ep-discrete-leaky-lr1e-3: $(STAMP)
+	$(call train_run,hive-2ep-discrete-leaky-lr1e-3,--model hive $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+
+# Its control: the same recipe with no pooling (each ant's refine its own, no team command), so that
+# the leaky fixed-rate run's command is tested against no communication at one learning rate; run
+# with ITERS=1251 (20.5M env-steps, 0.648 / 0.668; RESULTS.md, "A leaky command").
+train-hive-2ep-discrete-leaky-lr1e-3-nopool: ITERS = 12000
+train-hive-2ep-discrete-leaky-lr1e-3-nopool: PRECISION = --no-bf16
+train-hive-2ep-discrete-leaky-lr1e-3-nopool: $(STAMP)
+	$(call train_run,hive-2ep-discrete-leaky-lr1e-3-nopool,--model hive --pooling none $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+
 # The best recipe from scratch with the team's memory of the barriers it has seen in each ant's
 # observation (--sim.barrier-memory, 5 numbers per barrier slot) and a command that cannot die
-# (--plain-command): the detour round what the team has seen solves 0.706 of the blocked levels
+# (--plain-command; it was constant all the same, RESULTS.md, "The constant command"): the detour round what the team has seen solves 0.706 of the blocked levels
 # at 5 ants, round what it sees now 0.296, the best model 0.453. Meant for 120 minutes in fp32;
 # stopped by hand after 3,056 iterations (50.1M env-steps, 97 min): 0.684 / 0.700, no better than
 # without the memory (RESULTS.md, "What the team sees", "Memory from scratch").
@@ -277,6 +307,24 @@ train-mlp-2ep-discrete: ITERS = 12000
 train-mlp-2ep-discrete: PRECISION = --no-bf16
 train-mlp-2ep-discrete: $(STAMP)
 	$(call train_run,mlp-2ep-discrete,--model mlp $(DISCRETE_RECIPE))
+
+# The joint MLP baseline with the best Gaussian recipe (train-hive-2ep-2h's flags: 2 PPO epochs,
+# the std capped at 1, a running weight average, 120 minutes; in fp32), since the discrete actions
+# stall it (train-mlp-2ep-discrete). Stopped after 134 iterations (2.2M env-steps, 14 min): it
+# stalled too, Adam's adapted rate at its cap of 1e-2 and the actor's last hidden layer dying
+# (RESULTS.md, "The joint MLP for 2 hours").
+train-mlp-2ep: ITERS = 12000
+train-mlp-2ep: PRECISION = --no-bf16
+train-mlp-2ep: $(STAMP)
+	$(call train_run,mlp-2ep,--model mlp --max-std 1.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2)
+
+# train-mlp-2ep with Adam's rate fixed at 1e-3 (train-hive-2ep-lr1e-3's schedule), so that the
+# rate cannot climb to the cap where the MLP's hidden units die: the MLP's 2-hour run (RESULTS.md,
+# "The joint MLP for 2 hours").
+train-mlp-2ep-lr1e-3: ITERS = 12000
+train-mlp-2ep-lr1e-3: PRECISION = --no-bf16
+train-mlp-2ep-lr1e-3: $(STAMP)
+	$(call train_run,mlp-2ep-lr1e-3,--model mlp --max-std 1.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.schedule fixed --ppo.learning-rate 1e-3)
 
 # A second seed of the no-pooling run, train-hive-2ep-discrete-nopool with --seed 2, so that the
 # pooling ablation at the best recipe compares two seeds of each (RESULTS.md, "No pooling, a second seed").
@@ -388,7 +436,8 @@ ablate-pooling-seed2: $(STAMP)
 
 # The pooling ablation with live commands: the best recipe (train-hive-2ep-discrete) with
 # --plain-command, whose command cannot die as the LayerNorm + ReLU one did in the ablations above
-# (RESULTS.md, "The dead command"), for mean, max and no pooling, each to iteration 1,250 (1,251
+# (RESULTS.md, "The dead command"), but whose refine's hidden ReLU died in 14 of its 15 runs with
+# pooling, leaving the command constant: withdrawn (RESULTS.md, "The constant command"); for mean, max and no pooling, each to iteration 1,250 (1,251
 # iterations, 20.5M env-steps); attention is train-hive-2ep-discrete-plaincmd's model_1250.pt.
 LIVE_FLAGS = --model hive $(DISCRETE_RECIPE) --plain-command
 ablate-pooling-live: ITERS = 1251

@@ -53,6 +53,7 @@ def summarize_run(run: str | Path, last: int = 100) -> dict:
         "lidar_range": cfg.get("sim", {}).get("lidar_range"),
         "barrier_memory": cfg.get("sim", {}).get("barrier_memory"),
         "plain_command": model.get("plain_command"),
+        "command_negative_slope": model.get("command_negative_slope"),
         "guide": cfg.get("guide"),
         "init_from": (cfg.get("init_from") or {}).get("path"),
         "steps_per_env": cfg.get("ppo", {}).get("steps_per_env"),
@@ -85,6 +86,8 @@ def runs_markdown(summaries: list[dict]) -> str:
             model += f", width {s['width']}"
         if s.get("plain_command"):
             model += ", plain command"
+        if s.get("command_negative_slope"):
+            model += f", leaky command {s['command_negative_slope']:g}"
         if s["max_std"] is not None:
             model += f", std <= {s['max_std']:g}"
         if s.get("action_dist") == "discrete":

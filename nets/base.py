@@ -20,14 +20,15 @@ from tensordict import TensorDict
 OBS_KEYS = ("ants", "mask")
 
 
-def mlp(sizes: list[int], last_plain: bool = False) -> nn.Sequential:
+def mlp(sizes: list[int], last_plain: bool = False, negative_slope: float = 0.0) -> nn.Sequential:
     """Linear layers, each followed by LayerNorm + ReLU (the original's block); the last
-    one bare if ``last_plain``."""
+    one bare if ``last_plain``; LeakyReLU(``negative_slope``) instead of ReLU if it is > 0
+    (same module indices, so state dicts match)."""
     layers: list[nn.Module] = []
     for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:])):
         layers.append(nn.Linear(n_in, n_out))
         if not (last_plain and i == len(sizes) - 2):
-            layers += [nn.LayerNorm(n_out), nn.ReLU()]
+            layers += [nn.LayerNorm(n_out), nn.LeakyReLU(negative_slope) if negative_slope > 0 else nn.ReLU()]
     return nn.Sequential(*layers)
 
 

@@ -46,6 +46,12 @@ class ModelConfig:
     ReLU. Ours, off by default so that earlier checkpoints rebuild as trained: with the ReLU
     the actor's command died (exactly zero for every input, so no gradient reaches the
     encoder, pooling or refine again) in most of our runs (README, "The dead command")."""
+    command_negative_slope: float = 0.0
+    """HIVE models: refine's activations are LeakyReLU with this slope below zero instead of
+    ReLU (0: ReLU, the original's), in the actor and the critic. Ours: with ReLU, refine's hidden
+    layer died too in 14 of our 16 --plain-command runs with pooling (all its units 0 for every
+    input, so the command was a constant, its bias); a leak keeps a gradient below zero, which
+    Adam, scale-free, still follows (RESULTS.md, "The constant command")."""
 
     def __post_init__(self) -> None:
         def need(ok: bool, name: str, rule: str) -> None:
@@ -60,6 +66,8 @@ class ModelConfig:
              "mlp_width_per_ant and mlp_layers must be >= 1")
         need(self.init_std > 1e-3, "init_std", "it must be > 1e-3")
         need(self.max_std is None or self.max_std >= self.init_std, "max_std", "it must be None or >= init_std")
+        need(0.0 <= self.command_negative_slope < 1.0, "command_negative_slope",
+             "it must be in [0, 1): 0 for ReLU, a small slope such as 0.01 for LeakyReLU")
         need(self.action_dist in ACTION_DISTS, "action_dist", f"choose {' or '.join(ACTION_DISTS)}")
         need(self.action_dist == "gaussian" or self.max_std is None, "max_std",
              "it caps the Gaussian's std, and discrete actions have none, so leave it None with action_dist='discrete'")
@@ -73,7 +81,8 @@ class ModelConfig:
         else:
             net = {"class_name": "nets.hive:HiveModel", "width": self.width, "heads": self.heads,
                    "pooling": self.pooling, "recurrent": self.model == "hive-lstm",
-                   "plain_command": self.plain_command, **common}
+                   "plain_command": self.plain_command, "command_negative_slope": self.command_negative_slope,
+                   **common}
         if self.action_dist == "discrete":
             dist = {"class_name": "nets.distribution:AntCategorical"}
         else:

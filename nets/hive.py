@@ -36,12 +36,14 @@ class HiveModel(AntModel):
         bf16: Run the layers under bfloat16 autocast (outputs stay fp32).
         distribution_cfg: rsl-rl distribution config; given for the actor only.
         plain_command: End refine with a bare Linear (`nets.config.ModelConfig.plain_command`).
+        command_negative_slope: LeakyReLU slope of refine's activations, 0 for ReLU
+            (`nets.config.ModelConfig.command_negative_slope`).
     """
 
     def __init__(self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int,
                  width: int = 128, heads: int = 8, pooling: str = "attention", recurrent: bool = False,
                  obs_normalization: bool = False, bf16: bool = False, distribution_cfg: dict | None = None,
-                 plain_command: bool = False) -> None:
+                 plain_command: bool = False, command_negative_slope: float = 0.0) -> None:
         super().__init__(obs, obs_groups, obs_set, output_dim, obs_normalization, bf16, distribution_cfg)
         D, W = self.obs_dim, width
         self.is_actor = self.distribution is not None
@@ -54,7 +56,9 @@ class HiveModel(AntModel):
         self.is_recurrent = recurrent
         self.encoder = mlp([D, W, W])
         self.pool = make_pooling(pooling, W, heads)
-        self.refine = mlp([W, W, W], last_plain=plain_command)
+        self.refine = mlp([W, W, W], last_plain=plain_command, negative_slope=command_negative_slope)
+        self._last_act = max(i for i, m in enumerate(self.refine) if isinstance(m, (nn.ReLU, nn.LeakyReLU)))
+        """Index in refine of the last activation on the command's path (the command itself unless plain)."""
         if recurrent:
             self.lstm = nn.LSTM(W, W)
             self.hidden_state: tuple[torch.Tensor, torch.Tensor] | None = None
@@ -73,6 +77,12 @@ class HiveModel(AntModel):
         """Rollout mode: the weight each ant's message got in the last pooling, (B, A)."""
         self.last_command: torch.Tensor | None = None
         """Rollout mode: the command the ants acted on, (B, W) ((B, A, W) with no pooling)."""
+        self.last_command_act: torch.Tensor | None = None
+        """Rollout mode: the output of refine's last activation, (B, W) ((B, A, W) with no pooling)."""
+        self.last_command_part: torch.Tensor | None = None
+        """Rollout mode, actor: head_cmd(command), the command's part of the ants' heads, (B, 1, W) ((B, A, W) with no pooling)."""
+        self.last_obs_part: torch.Tensor | None = None
+        """Rollout mode, actor: head_obs(obs), each ant's own observation's part of its head, (B, A, W)."""
 
     def forward(self, obs: TensorDict, masks: torch.Tensor | None = None, hidden_state=None,
                 stochastic_output: bool = False) -> torch.Tensor:
@@ -89,17 +99,25 @@ class HiveModel(AntModel):
             x = self._normalized(ants)
             msgs = self.encoder(x)  # (..., A, W)
             pooled, weights = self.pool(msgs, mask)  # (..., W), or (..., A, W) with no pooling
-            cmd = self.refine(pooled)
+            cmd = pooled
+            for i, layer in enumerate(self.refine):
+                cmd = layer(cmd)
+                if i == self._last_act:
+                    act = cmd
             if self.is_recurrent:
                 cmd = self._recur(cmd, masks, hidden_state)
             if not batch_mode:
                 self.last_attention = weights.detach()
                 self.last_command = cmd.detach()
+                self.last_command_act = act.detach()
             if self.is_actor:
                 cmd_part = self.head_cmd(cmd)
                 if not isinstance(self.pool, NoPool):
                     cmd_part = cmd_part.unsqueeze(-2)  # broadcast over ants
-                out = self.head_rest(self.head_obs(x) + cmd_part).flatten(-2)  # (..., A * 3)
+                obs_part = self.head_obs(x)
+                if not batch_mode:
+                    self.last_command_part, self.last_obs_part = cmd_part.detach(), obs_part.detach()
+                out = self.head_rest(obs_part + cmd_part).flatten(-2)  # (..., A * 3)
             else:
                 out = self.value(cmd)  # (..., 1)
         if batch_mode and self.is_recurrent:

@@ -214,6 +214,12 @@ class HiveRunner(OnPolicyRunner):
     def _command_alive(self) -> float | None:
         return command_alive(getattr(self.alg, "_raw_actor", self.alg.actor))
 
+    def _command_units_alive(self) -> float | None:
+        return command_units_alive(getattr(self.alg, "_raw_actor", self.alg.actor))
+
+    def _command_spread(self) -> float | None:
+        return command_spread(getattr(self.alg, "_raw_actor", self.alg.actor))
+
     def save(self, path: str, infos: dict | None = None) -> None:
         saved = self.alg.save()
         saved["iter"] = self.current_learning_iteration
@@ -270,6 +276,8 @@ class HiveRunner(OnPolicyRunner):
                 **({"std_cap": cap} if cap is not None else {}),
                 **({"imitation_rate": imitation_rate} if imitation_rate is not None else {}),
                 **({"command_alive": alive} if (alive := self._command_alive()) is not None else {}),
+                **({"command_units_alive": units} if (units := self._command_units_alive()) is not None else {}),
+                **({"command_spread": spread} if (spread := self._command_spread()) is not None else {}),
             }
             with open(self.run_dir / "metrics.jsonl", "a") as f:
                 f.write(json.dumps(row) + "\n")
@@ -290,9 +298,37 @@ class HiveRunner(OnPolicyRunner):
 def command_alive(actor) -> float | None:
     """The fraction of the actor's last rollout command that is not exactly zero (HIVE models;
     None for the MLP): 0 means the command is dead, ReLU'd to zero for every input, and the
-    encoder, pooling and refine get no gradient (README, "The dead command")."""
+    encoder, pooling and refine get no gradient (README, "The dead command"). A plain command
+    (a bare last Linear) is never 0 and can still be constant: see command_units_alive."""
     cmd = getattr(actor, "last_command", None)
     return None if cmd is None else float((cmd != 0).float().mean())
+
+
+def command_units_alive(actor) -> float | None:
+    """The fraction of the units of refine's last activation that are above zero in at least one
+    world of the actor's last rollout (HIVE models; None for the MLP). With ReLU, where it is 0
+    the command is the same for every input, zero or a plain layer's bias, and no gradient passes
+    refine back to the pooling and the encoder (RESULTS.md, "The constant command"); a leaky
+    refine (`command_negative_slope`) still passes that share of what is below zero, so
+    command_spread is the measure there."""
+    act = getattr(actor, "last_command_act", None)
+    return None if act is None else float((act > 0).flatten(0, -2).any(0).float().mean())
+
+
+def command_spread(actor) -> float | None:
+    """How much the command moves the ants' heads from world to world, against how much their own
+    observations do, in the actor's last rollout step: the std over worlds (and ants) of each unit
+    of head_cmd(command), averaged over the units, over the same for head_obs(obs) (HIVE actors;
+    None for the MLP). 0 where the command is the same in every world, dead, constant or shut by
+    the hive mind's output gate, so that the team does not communicate (RESULTS.md, "A leaky command")."""
+    cmd, own = getattr(actor, "last_command_part", None), getattr(actor, "last_obs_part", None)
+    if cmd is None or own is None:
+        return None
+
+    def spread(t: torch.Tensor) -> torch.Tensor:
+        return t.float().flatten(0, -2).std(0).mean()
+
+    return float(spread(cmd) / spread(own).clamp_min(1e-12))
 
 
 def grown_inputs(base: dict, base_sim: SimConfig, sim: SimConfig) -> dict:

@@ -235,3 +235,64 @@ def test_a_dead_command_is_reported_and_a_plain_command_cannot_die_that_way():
         else:
             assert alive == 0.0 and encoder_grad == 0.0
     assert command_alive(models("mlp")[0]) is None
+
+
+def test_live_units_counts_units_that_no_input_turns_on():
+    # The joint MLP's first LayerNorm set to output -1 for the first 3/4 of its units and +1 for
+    # the last 1/4, whatever the input: after its ReLU a quarter of the units are alive, each in
+    # every entry; the other layers see real inputs and keep some units alive.
+    path = Path(__file__).resolve().parent.parent / "scripts" / "live_units.py"
+    spec = importlib.util.spec_from_file_location("live_units", path)
+    live = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(live)
+    actor, _ = models("mlp", mlp_width_per_ant=8)
+    ln = actor.net[1]
+    n = ln.weight.numel()
+    with torch.no_grad():
+        ln.weight.zero_()
+        ln.bias.fill_(-1.0)
+        ln.bias[3 * n // 4:] = 1.0
+    layers = live.relu_activity(actor, make_obs(4, 5))
+    assert list(layers) == ["net.2", "net.5", "net.8"]
+    assert layers["net.2"] == {"units_alive": 0.25, "entries_above_zero": 0.25}
+    assert all(0 < v["units_alive"] <= 1 for v in layers.values())
+    assert not actor.net[2]._forward_hooks  # the hooks are removed
+
+
+def test_a_constant_plain_command_is_reported_and_a_leaky_command_keeps_its_gradient():
+    # A plain command whose hidden layer is pushed below zero is refine's last Linear's bias for
+    # every input: command_alive (entries not zero) is fooled, command_units_alive is not, and no
+    # gradient reaches the encoder. With a leak the same push leaves a gradient to the encoder.
+    from ppo.train import command_alive, command_spread, command_units_alive
+
+    obs = make_obs(4, 5)
+    for slope in (0.0, 0.01):
+        actor, _ = models(width=16, heads=2, plain_command=True, command_negative_slope=slope)
+        with torch.no_grad():
+            actor.refine[1].bias.fill_(-100.0)  # the hidden block's LayerNorm
+        actor(obs).sum().backward()
+        cmd = actor.last_command
+        encoder_grad = actor.encoder[0].weight.grad.abs().max().item()
+        assert command_alive(actor) == 1.0  # a bias is not zero
+        if slope == 0.0:
+            assert isinstance(actor.refine[2], torch.nn.ReLU)
+            assert command_units_alive(actor) == 0.0 and encoder_grad == 0.0
+            assert (cmd == cmd[:1]).all()  # the same command in every world
+            assert command_spread(actor) == 0.0
+        else:
+            assert isinstance(actor.refine[2], torch.nn.LeakyReLU) and actor.refine[2].negative_slope == 0.01
+            assert command_units_alive(actor) == 0.0 and encoder_grad > 0
+            assert not (cmd == cmd[:1]).all()
+            assert command_spread(actor) > 0
+    fresh, _ = models(width=16, heads=2, plain_command=True)
+    fresh(obs)
+    assert command_units_alive(fresh) > 0.5
+    part, own = fresh.last_command_part, fresh.last_obs_part  # (4, 1, 16), (4, 5, 16)
+    by_hand = part[:, 0].std(0).mean() / own.reshape(-1, 16).std(0).mean()
+    assert command_spread(fresh) == pytest.approx(float(by_hand), rel=1e-6)
+    assert command_spread(models("mlp")[0]) is None
+    assert command_units_alive(models("mlp")[0]) is None
+    leaky, relu = models(command_negative_slope=0.01)[0], models()[0]
+    assert leaky.state_dict().keys() == relu.state_dict().keys()  # checkpoints keep their layout
+    with pytest.raises(ConfigError, match="command_negative_slope"):
+        ModelConfig(command_negative_slope=1.0)
