@@ -229,7 +229,7 @@ train-hive-2ep-discrete-plaincmd: $(STAMP)
 
 # The best recipe with a command that can neither die nor stay constant: --plain-command ends
 # refine in a bare Linear, and a leak (LeakyReLU, slope 0.01) in refine's hidden layer keeps a
-# gradient below zero, where that layer's ReLU died in every plain-command run with pooling, so
+# gradient below zero, where that layer's ReLU died in 14 of 16 plain-command runs with pooling, so
 # that the command was its last Linear's bias for every input (RESULTS.md, "The constant command").
 # Stopped at iteration 130 (2.1M env-steps): the command's part of the ants' heads had shrunk to
 # nothing by iteration 25 all the same, under the adapted rate (RESULTS.md, "A leaky command").
@@ -310,7 +310,7 @@ train-mlp-2ep-discrete: $(STAMP)
 
 # The joint MLP baseline with the best Gaussian recipe (train-hive-2ep-2h's flags: 2 PPO epochs,
 # the std capped at 1, a running weight average, 120 minutes; in fp32), since the discrete actions
-# stall it (train-mlp-2ep-discrete). Stopped after 134 iterations (2.2M env-steps, 14 min): it
+# stall it (train-mlp-2ep-discrete). Stopped after 135 iterations (2.2M env-steps, 14 min): it
 # stalled too, Adam's adapted rate at its cap of 1e-2 and the actor's last hidden layer dying
 # (RESULTS.md, "The joint MLP for 2 hours").
 train-mlp-2ep: ITERS = 12000
@@ -319,8 +319,9 @@ train-mlp-2ep: $(STAMP)
 	$(call train_run,mlp-2ep,--model mlp --max-std 1.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2)
 
 # train-mlp-2ep with Adam's rate fixed at 1e-3 (train-hive-2ep-lr1e-3's schedule), so that the
-# rate cannot climb to the cap where the MLP's hidden units die: the MLP's 2-hour run (RESULTS.md,
-# "The joint MLP for 2 hours").
+# rate cannot climb to the cap where the MLP's hidden units die: the MLP's 2-hour run, stopped after
+# 2.9M env-steps to be continued (from logs/; its 42 MB checkpoint is not committed, so on a fresh
+# clone it starts again) (RESULTS.md, "The joint MLP for 2 hours").
 train-mlp-2ep-lr1e-3: ITERS = 12000
 train-mlp-2ep-lr1e-3: PRECISION = --no-bf16
 train-mlp-2ep-lr1e-3: $(STAMP)
