@@ -241,8 +241,8 @@ train-hive-2ep-discrete-leaky: $(STAMP)
 # train-hive-2ep-discrete-leaky with Adam's rate fixed at 1e-3 (as train-hive-2ep-lr1e-3, the one
 # run whose command kept varying): with the adapted rate the leaky command's part of the ants' heads
 # shrank from 0.13 of the own observation's spread at iteration 0 to 0.0005 by iteration 25; with
-# the rate fixed it grew to 0.14 by iteration 1,000. Stopped at 20.5M env-steps (0.696 / 0.741),
-# to be continued to its 120 minutes (RESULTS.md, "A leaky command").
+# the rate fixed it grew to 0.14 by iteration 1,000. 0.696 / 0.741 at 20.5M env-steps; stopped at
+# 26.3M (58 min), to be continued to its 120 minutes (RESULTS.md, "A leaky command").
 train-hive-2ep-discrete-leaky-lr1e-3: ITERS = 12000
 train-hive-2ep-discrete-leaky-lr1e-3: PRECISION = --no-bf16
 train-hive-2ep-discrete-leaky-lr1e-3: $(STAMP)
