@@ -80,6 +80,12 @@ def test_a_run_never_promoted_and_the_cli(tmp_path, capsys):
     cfg["model"]["plain_command"], cfg["sim"]["barrier_memory"] = True, True
     (alive / "config.json").write_text(json.dumps(cfg))
     assert "| alive | hive, plain command, discrete actions, barrier memory | 512 x 32 |" in runs_markdown([summarize_run(alive)])
+    leak = make_run(tmp_path, "leak", [row(0, 1.0, 3, 0.0, 1.0)], action_dist="discrete")
+    cfg = json.loads((leak / "config.json").read_text())
+    cfg["model"]["plain_command"], cfg["model"]["command_negative_slope"] = True, 0.01
+    (leak / "config.json").write_text(json.dumps(cfg))
+    assert "| leak | hive, plain command, leaky command 0.01, discrete actions | 512 x 32 |" in runs_markdown(
+        [summarize_run(leak)])
     make_run(tmp_path, "joint", [row(0, 1.0, 3, 0.0, 1.0)], width=128, model="mlp")  # the MLP's width is per ant
     assert "| joint | mlp | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "joint")])
     assert "| alone | hive, no pooling | 512 x 32 | 1 / 10 |" in runs_markdown([summarize_run(tmp_path / "alone")])
