@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-leaky-lr1e-3-seed2 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2 train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references eval-command train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live table-ablation-live eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -255,6 +255,21 @@ train-hive-2ep-discrete-leaky-lr1e-3-nopool: ITERS = 12000
 train-hive-2ep-discrete-leaky-lr1e-3-nopool: PRECISION = --no-bf16
 train-hive-2ep-discrete-leaky-lr1e-3-nopool: $(STAMP)
 	$(call train_run,hive-2ep-discrete-leaky-lr1e-3-nopool,--model hive --pooling none $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+
+# Second seeds of the pair (--seed 2), each to 20.5M env-steps (iteration 1,250), so that the leaky
+# command's lead over no pooling is measured across two training seeds, not one
+# (RESULTS.md, "A leaky command, a second seed").
+train-hive-2ep-discrete-leaky-lr1e-3-seed2: ITERS = 1251
+train-hive-2ep-discrete-leaky-lr1e-3-seed2: PRECISION = --no-bf16
+train-hive-2ep-discrete-leaky-lr1e-3-seed2: SEED = 2
+train-hive-2ep-discrete-leaky-lr1e-3-seed2: $(STAMP)
+	$(call train_run,hive-2ep-discrete-leaky-lr1e-3-seed2,--model hive $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+
+train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2: ITERS = 1251
+train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2: PRECISION = --no-bf16
+train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2: SEED = 2
+train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2: $(STAMP)
+	$(call train_run,hive-2ep-discrete-leaky-lr1e-3-nopool-seed2,--model hive --pooling none $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
 
 # The best recipe from scratch with the team's memory of the barriers it has seen in each ant's
 # observation (--sim.barrier-memory, 5 numbers per barrier slot) and a command that cannot die
@@ -510,6 +525,24 @@ eval-actions: $(STAMP)
 				|| { rm -f $$out.json.tmp; exit 1; }; \
 		done; done; \
 	done
+
+# Do the ants use their team's command? Each checkpoint on the protocol's levels at 5 and 8 ants
+# with its own command, another world's (shuffled) and the mean over the worlds, paired level by
+# level (scripts/command_test.py; RESULTS.md, "Do the ants use the command?"): the best recipe (its
+# command measured dead: a sanity check), and runs whose command's part of the ants' heads varies
+# (results/live_units_*.jsonl, the training metrics' command_spread). About 20 min on 2 cores.
+COMMAND_CKPTS = \
+	hive-2ep-discrete=results/runs/hive-2ep-discrete/latest.pt \
+	pool-max=results/runs/pool-max/latest.pt \
+	pool-max-seed2=results/runs/pool-max-seed2/latest.pt \
+	hive-2ep-lr1e-3=results/runs/hive-2ep-lr1e-3/latest.pt \
+	live-max-seed4=results/runs/live-max-seed4/latest.pt \
+	leaky-lr1e-3-1250=results/runs/hive-2ep-discrete-leaky-lr1e-3/model_1250.pt \
+	leaky-lr1e-3-seed2-1250=results/runs/hive-2ep-discrete-leaky-lr1e-3-seed2/model_1250.pt
+eval-command: $(STAMP)
+	$(PY) scripts/command_test.py --out results/eval/command $(COMMAND_CKPTS) > results/command.md.tmp \
+		&& mv results/command.md.tmp results/command.md || { rm -f results/command.md.tmp; exit 1; }
+	@echo "wrote results/command.md and results/eval/command/"
 
 # The references that play without learning, on the protocol's levels: the straight push, the
 # detour (the same push along the shortest route round the barriers, reading the level) and the

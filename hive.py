@@ -154,6 +154,11 @@ class Eval:
     on the device, and a list of team sizes is then played one size at a time). With discrete
     actions (--action-dist discrete): each bucket's most likely value, the mean executed
     action, or a draw."""
+    command: Literal["own", "shuffled", "mean"] = "own"
+    """Which team command the ants act on (HIVE models with pooling), a test of whether they use
+    it: their own (the protocol); 'shuffled', another world's of the same step (world b gets
+    world b - 1's: the commands' spread kept, their link to the team's level broken); or 'mean',
+    the average over the worlds of the step. Outside the protocol."""
 
 
 @dataclass
@@ -286,7 +291,15 @@ def run_eval(args: Eval) -> dict:
     if args.actions != "mean" and args.ckpt is None:
         raise ConfigError(f"--actions {args.actions} is for a checkpoint's action distribution; give --ckpt with it "
                           "(the reference policies take --actions mean).")
+    if args.command != "own" and args.ckpt is None:
+        raise ConfigError(f"--command {args.command} is for a checkpoint's team command; give --ckpt with it.")
     info = load_checkpoint(args.ckpt)["infos"]["hive"] if args.ckpt else None
+    if args.command != "own":
+        model_info = info.get("model", {})
+        if model_info.get("model") == "mlp" or model_info.get("pooling") == "none":
+            raise ConfigError(f"--command {args.command} needs a team command, and {args.ckpt} is a "
+                              f"{'joint MLP' if model_info.get('model') == 'mlp' else 'HIVE model without pooling'}, "
+                              "which has none; use --command own.")
     trained_ants = info["num_ants"] if info else SimConfig().num_ants
     sizes = parse_team_sizes(args.ants) if args.ants else [trained_ants]
     conditions = dict(barriers=args.barriers, min_barriers=args.min_barriers, cubes=args.cubes,
@@ -302,7 +315,7 @@ def run_eval(args: Eval) -> dict:
         if args.ckpt:
             r, ep = evaluate_checkpoint(args.ckpt, A, args.episodes, args.seed, args.device, args.compile,
                                         progress=not args.json, slots=slots,
-                                        actions=args.actions, **conditions)
+                                        actions=args.actions, command=args.command, **conditions)
         else:
             sim = evaluation_config(SimConfig(), A, args.seed, **conditions)
             policy = reference_policy(args.policy, sim, args.seed, compile=args.compile)
@@ -317,7 +330,7 @@ def run_eval(args: Eval) -> dict:
                 path = f"{stem}_ants{A}.{suffix}" if dot else f"{args.out}_ants{A}"
             write_rows(path, ep.to_rows())
         if not args.json:
-            who = r["model"] + (f" ({r['pooling']})" if r["pooling"] else "") + (f", {args.actions} actions" if args.actions != "mean" else "")
+            who = r["model"] + (f" ({r['pooling']})" if r["pooling"] else "") + (f", {args.actions} actions" if args.actions != "mean" else "") + (f", {args.command} command" if args.command != "own" else "")
             print(f"{who}, {A} ants, seed {args.seed}: success {r['success_rate']:.3f} "
                   f"({r['completed']} / {r['episodes']}), avg. time left {r['avg_time_left']:.4f}, "
                   f"final distance {r['mean_final_distance']:.2f}, progress {r['mean_progress']:.3f}; by barriers: "

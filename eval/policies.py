@@ -280,6 +280,37 @@ def clipped_gaussian_mean(m: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
     return torch.special.ndtr(-b) - Pa + m * (Pb - Pa) + s * (pdf(a) - pdf(b))
 
 
+COMMANDS = ("own", "shuffled", "mean")
+"""Which team command a HIVE actor's ants act on, a test of whether they use it: 'own' (the
+protocol) their team's; 'shuffled' world b's ants get world b - 1's (rolled by one world: a
+command from another level at the same step, with the commands' spread kept); 'mean' the
+average over the worlds of this step (the spread removed)."""
+
+
+def intervene_command(actor, command: str):
+    """Make a HIVE actor's ants act on another command (see COMMANDS) by rewriting the output of
+    its head_cmd, the command's part of every ant's head (linear and bias-free, so this is the
+    same as rewriting the command; for the recurrent model, the hive mind's c_{t-1}).
+
+    Returns:
+        The hook's handle (``.remove()`` restores the actor), or None for 'own'.
+    """
+    if command not in COMMANDS:
+        raise ValueError(f"command = {command!r} is not one of {', '.join(COMMANDS)}.")
+    if command == "own":
+        return None
+    if not hasattr(actor, "head_cmd") or getattr(actor, "pooling_name", None) == "none":
+        what = "the joint MLP baseline" if not hasattr(actor, "head_cmd") else "a HIVE model without pooling"
+        raise ValueError(f"command = {command!r} needs a team command, and {what} has none; use 'own'.")
+
+    def hook(module, inputs, out: torch.Tensor) -> torch.Tensor:  # out (B, W), rollout mode
+        if command == "shuffled":
+            return out.roll(1, dims=0)
+        return out.mean(0, keepdim=True).expand_as(out)
+
+    return actor.head_cmd.register_forward_hook(hook)
+
+
 def actor_policy(actor, actions: str = "mean", seed: int = 0) -> Policy:
     """A trained actor (ppo.checkpoint.load_policy) playing by ``actions`` (see ACTIONS);
     'sample' draws its noise from a generator of ``seed`` on the observations' device."""

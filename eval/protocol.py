@@ -16,7 +16,7 @@ import torch
 from tqdm import tqdm
 
 from ppo.train import TRAIN_SEED_LIMIT
-from eval.policies import Policy, actor_policy
+from eval.policies import Policy, actor_policy, intervene_command
 from sim.config import SimConfig
 from sim.env import HiveEnv
 from sim.levels import start_line_blocked
@@ -154,14 +154,16 @@ def evaluation_config(trained: SimConfig, num_ants: int, seed: int, barriers: in
 
 def evaluate_checkpoint(path: str | Path, num_ants: int | None, episodes: int, seed: int,
                         device: str | torch.device = "cpu", compile: bool = False, progress: bool = True,
-                        slots: int | None = None, actions: str = "mean",
+                        slots: int | None = None, actions: str = "mean", command: str = "own",
                         **conditions) -> tuple[dict, Episodes]:
     """The protocol for one checkpoint and team size (None: as trained).
 
     With ``slots`` (>= the team size; HIVE models only) the world has that many ant slots
     and only the team's are active, so evaluating many team sizes compiles one step.
     ``actions`` (eval.policies.ACTIONS): the protocol's greedy 'mean', or 'expected' or
-    'sample' (noise seeded by ``seed``).
+    'sample' (noise seeded by ``seed``). ``command`` (eval.policies.COMMANDS, HIVE models with
+    pooling): the team's own command (the protocol), another world's ('shuffled') or the mean
+    over the worlds ('mean'), a test of whether the ants use it.
 
     Returns:
         (summary with ants, model, pooling and seed added, per-world episodes).
@@ -169,12 +171,13 @@ def evaluate_checkpoint(path: str | Path, num_ants: int | None, episodes: int, s
     from ppo.checkpoint import load_policy
 
     actor, model, trained = load_policy(path, slots or num_ants, device)
+    intervene_command(actor, command)
     team = trained.num_ants if num_ants is None else num_ants
     sim = evaluation_config(trained, slots or team, seed, **conditions)
     ep = run_episodes(actor_policy(actor, actions, seed), sim, episodes, device, compile, progress=progress,
                       reset=actor.reset, active=team if slots else None)
     return {"ants": team, "model": model.model, "pooling": model.pooling, "seed": seed,
-            "actions": actions, **{k: v for k, v in conditions.items() if v is not None},
+            "actions": actions, **({"command": command} if command != "own" else {}), **{k: v for k, v in conditions.items() if v is not None},
             **summarize(ep, sim.max_steps)}, ep
 
 

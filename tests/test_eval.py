@@ -285,3 +285,84 @@ def test_reference_policies_by_name_and_a_bad_name_refused():
     assert torch.equal(r1, r2) and r1.abs().max() <= 1
     with pytest.raises(ValueError, match="not one of scripted, detour, detour-view, detour-memory, random"):
         reference_policy("checkpoint", cfg)
+
+
+@pytest.mark.parametrize("model", ["hive", "hive-lstm"])
+def test_a_shuffled_or_mean_command_is_what_the_ants_act_on(ckpts, model):
+    """intervene_command rewrites the command's part of every ant's head: rolled by one world
+    ('shuffled') or averaged over the worlds ('mean'); with every world alike both are the
+    team's own, and removing the hook restores the actor."""
+    from eval.policies import actor_policy, intervene_command
+    from ppo.checkpoint import load_policy
+    from sim.env import HiveEnv
+
+    actor, _, sim = load_policy(ckpts[model])
+    with torch.no_grad():
+        actor.head_cmd.weight.normal_()  # a command that moves the ants (a one-iteration one barely does)
+    obs = HiveEnv(sim, 4, compile=False).get_observations()
+
+    def play(o, command="own"):
+        actor.reset()  # the recurrent actor acts on c_{t-1}: play two steps from a fresh state
+        handle = intervene_command(actor, command)
+        with torch.inference_mode():
+            actor_policy(actor)(o, None)
+            out = actor_policy(actor)(o, None)
+        if handle is not None:
+            handle.remove()
+        return out, actor.last_command_part.squeeze(-2), actor.last_obs_part
+
+    own, own_part, own_obs = play(obs)
+    for command, expect in (("shuffled", own_part.roll(1, dims=0)), ("mean", own_part.mean(0).expand_as(own_part))):
+        acts, part, obs_part = play(obs, command)
+        torch.testing.assert_close(part, expect)
+        assert torch.equal(obs_part, own_obs) and not torch.equal(acts, own)
+    assert torch.equal(play(obs)[0], own)  # the hook is gone
+    alike = obs[:1].expand(4).clone()
+    same = play(alike)[0]
+    for command in ("shuffled", "mean"):
+        torch.testing.assert_close(play(alike, command)[0], same)
+    with pytest.raises(ValueError, match="command = 'swap' is not one of own, shuffled, mean"):
+        intervene_command(actor, "swap")
+
+
+def test_eval_command_is_reported_and_refused_without_a_team_command(ckpts, capsys, tiny_checkpoint):
+    def run(ckpt, *extra):
+        code = hive.main(["eval", "--ckpt", ckpt, *FAST, *extra])
+        cap = capsys.readouterr()
+        return code, (json.loads(cap.out.strip().splitlines()[-1]) if code == 0 else cap.err)
+
+    code, own = run(ckpts["hive"])
+    assert code == 0 and "command" not in own
+    code, shuffled = run(ckpts["hive"], "--command", "shuffled")
+    assert code == 0 and shuffled["command"] == "shuffled" and shuffled["episodes"] == own["episodes"]
+    nopool = tiny_checkpoint("hive", 3, SimConfig(num_cubes=1, max_barriers=1, max_steps=40), pooling="none")
+    for ckpt, what in ((ckpts["mlp"], "a joint MLP"), (nopool, "a HIVE model without pooling")):
+        code, err = run(ckpt, "--command", "mean")
+        assert code == 2 and f"is {what}, which has none; use --command own." in err and err.count("\n") == 1
+    code, err = run(ckpts["hive"].replace("latest.pt", "nothing.pt"), "--command", "mean")
+    assert code == 2
+    assert hive.main(["eval", "--policy", "scripted", *FAST, "--command", "mean"]) == 2
+    assert "--command mean is for a checkpoint's team command" in capsys.readouterr().err
+
+
+def test_command_test_finds_no_use_of_a_command_the_ants_cannot_see(ckpts, tmp_path):
+    """scripts/command_test.py: with head_cmd zeroed the ants never see the command, so the
+    shuffled and mean commands play every level exactly as the own one (z = 0). (That a
+    rewritten command reaches the actions: the test above.)"""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    from command_test import command_test, markdown
+    from ppo.checkpoint import load_checkpoint, save_atomic
+
+    ckpt = load_checkpoint(ckpts["hive"])
+    ckpt["actor_state_dict"]["head_cmd.weight"].zero_()
+    save_atomic(ckpt, tmp_path / "blind.pt")
+    row = command_test("blind", str(tmp_path / "blind.pt"), tmp_path, [3, 2], episodes=6, seed=5, compile=False)
+    for A in (3, 2):
+        assert row[f"own_{A}"] == row[f"shuffled_{A}"] == row[f"mean_{A}"] and row[f"z_shuffled_{A}"] == row[f"z_mean_{A}"] == 0.0
+        files = [(tmp_path / f"blind-{k}_ants{A}_episodes.jsonl").read_text() for k in ("own", "shuffled", "mean")]
+        assert files[0] == files[1] == files[2] and files[0].count("\n") == 6
+    table = markdown([row], [3]).splitlines()
+    assert table[0] == "| checkpoint | own, 3 ants | shuffled, 3 ants | mean, 3 ants |" and table[2].startswith("| `blind` | ")
