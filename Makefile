@@ -241,8 +241,8 @@ train-hive-2ep-discrete-leaky: $(STAMP)
 # train-hive-2ep-discrete-leaky with Adam's rate fixed at 1e-3 (as train-hive-2ep-lr1e-3, the one
 # run whose command kept varying): with the adapted rate the leaky command's part of the ants' heads
 # shrank from 0.13 of the own observation's spread at iteration 0 to 0.0005 by iteration 25; with
-# the rate fixed it grew to 0.14 by iteration 1,000. 0.696 / 0.741 at 20.5M env-steps; stopped at
-# 26.3M (58 min), to be continued to its 120 minutes (RESULTS.md, "A leaky command").
+# the rate fixed it grew to 0.14 by iteration 1,000. 0.696 / 0.741 at 20.5M env-steps; 0.710 / 0.745
+# at its 120 minutes (103.2M, over two sessions; RESULTS.md, "A leaky command", "Do the ants use the command?").
 train-hive-2ep-discrete-leaky-lr1e-3: ITERS = 12000
 train-hive-2ep-discrete-leaky-lr1e-3: PRECISION = --no-bf16
 train-hive-2ep-discrete-leaky-lr1e-3: $(STAMP)
@@ -258,7 +258,7 @@ train-hive-2ep-discrete-leaky-lr1e-3-nopool: $(STAMP)
 
 # Second seeds of the pair (--seed 2), each to 20.5M env-steps (iteration 1,250), so that the leaky
 # command's lead over no pooling is measured across two training seeds, not one
-# (RESULTS.md, "A leaky command, a second seed").
+# (RESULTS.md, "Do the ants use the command?").
 train-hive-2ep-discrete-leaky-lr1e-3-seed2: ITERS = 1251
 train-hive-2ep-discrete-leaky-lr1e-3-seed2: PRECISION = --no-bf16
 train-hive-2ep-discrete-leaky-lr1e-3-seed2: SEED = 2

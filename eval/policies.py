@@ -283,8 +283,9 @@ def clipped_gaussian_mean(m: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
 COMMANDS = ("own", "shuffled", "mean")
 """Which team command a HIVE actor's ants act on, a test of whether they use it: 'own' (the
 protocol) their team's; 'shuffled' world b's ants get world b - 1's (rolled by one world: a
-command from another level at the same step, with the commands' spread kept); 'mean' the
-average over the worlds of this step (the spread removed)."""
+command from another level at the same step, with the commands' spread kept; a world whose
+protocol episode has ended plays on and still lends its command); 'mean' the average over the
+worlds of this step (the spread removed)."""
 
 
 def intervene_command(actor, command: str):
@@ -304,6 +305,9 @@ def intervene_command(actor, command: str):
         raise ValueError(f"command = {command!r} needs a team command, and {what} has none; use 'own'.")
 
     def hook(module, inputs, out: torch.Tensor) -> torch.Tensor:  # out (B, W), rollout mode
+        if out.dim() != 2:
+            raise RuntimeError(f"intervene_command is for one rollout step of B worlds (a (B, W) command), "
+                               f"not a batch of shape {tuple(out.shape)} such as PPO's update passes.")
         if command == "shuffled":
             return out.roll(1, dims=0)
         return out.mean(0, keepdim=True).expand_as(out)

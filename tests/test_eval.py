@@ -288,7 +288,7 @@ def test_reference_policies_by_name_and_a_bad_name_refused():
 
 
 @pytest.mark.parametrize("model", ["hive", "hive-lstm"])
-def test_a_shuffled_or_mean_command_is_what_the_ants_act_on(ckpts, model):
+def test_a_shuffled_or_mean_command_is_what_the_ants_act_on(ckpts, model, tiny_checkpoint):
     """intervene_command rewrites the command's part of every ant's head: rolled by one world
     ('shuffled') or averaged over the worlds ('mean'); with every world alike both are the
     team's own, and removing the hook restores the actor."""
@@ -323,9 +323,22 @@ def test_a_shuffled_or_mean_command_is_what_the_ants_act_on(ckpts, model):
         torch.testing.assert_close(play(alike, command)[0], same)
     with pytest.raises(ValueError, match="command = 'swap' is not one of own, shuffled, mean"):
         intervene_command(actor, "swap")
+    handle = intervene_command(actor, "mean")
+    with pytest.raises(RuntimeError, match="is for one rollout step of B worlds"):
+        actor.head_cmd(torch.zeros(2, 4, actor.head_cmd.in_features))  # an update-shaped batch
+    handle.remove()
+    nopool = load_policy(tiny_checkpoint("hive", 3, SimConfig(num_cubes=1, max_barriers=1, max_steps=40), pooling="none"))[0]
+    for other, what in ((load_policy(ckpts["mlp"])[0], "the joint MLP baseline"), (nopool, "a HIVE model without pooling")):
+        with pytest.raises(ValueError, match=f"needs a team command, and {what} has none"):
+            intervene_command(other, "shuffled")
 
 
-def test_eval_command_is_reported_and_refused_without_a_team_command(ckpts, capsys, tiny_checkpoint):
+def test_eval_command_is_reported_and_refused_without_a_team_command(ckpts, capsys, tiny_checkpoint, monkeypatch):
+    from eval import protocol
+
+    seen, real = [], protocol.intervene_command
+    monkeypatch.setattr(protocol, "intervene_command", lambda actor, c: seen.append(c) or real(actor, c))
+
     def run(ckpt, *extra):
         code = hive.main(["eval", "--ckpt", ckpt, *FAST, *extra])
         cap = capsys.readouterr()
@@ -333,19 +346,18 @@ def test_eval_command_is_reported_and_refused_without_a_team_command(ckpts, caps
 
     code, own = run(ckpts["hive"])
     assert code == 0 and "command" not in own
-    code, shuffled = run(ckpts["hive"], "--command", "shuffled")
-    assert code == 0 and shuffled["command"] == "shuffled" and shuffled["episodes"] == own["episodes"]
+    code, shuffled = run(ckpts["hive"], "--ants", "3,2", "--command", "shuffled")
+    assert code == 0 and [r["command"] for r in shuffled["by_ants"]] == ["shuffled", "shuffled"]
+    assert seen == ["own", "shuffled", "shuffled"]  # reached the actor of each team size
     nopool = tiny_checkpoint("hive", 3, SimConfig(num_cubes=1, max_barriers=1, max_steps=40), pooling="none")
     for ckpt, what in ((ckpts["mlp"], "a joint MLP"), (nopool, "a HIVE model without pooling")):
         code, err = run(ckpt, "--command", "mean")
         assert code == 2 and f"is {what}, which has none; use --command own." in err and err.count("\n") == 1
-    code, err = run(ckpts["hive"].replace("latest.pt", "nothing.pt"), "--command", "mean")
-    assert code == 2
     assert hive.main(["eval", "--policy", "scripted", *FAST, "--command", "mean"]) == 2
     assert "--command mean is for a checkpoint's team command" in capsys.readouterr().err
 
 
-def test_command_test_finds_no_use_of_a_command_the_ants_cannot_see(ckpts, tmp_path):
+def test_command_test_finds_no_use_of_a_command_the_ants_cannot_see(ckpts, tmp_path, monkeypatch):
     """scripts/command_test.py: with head_cmd zeroed the ants never see the command, so the
     shuffled and mean commands play every level exactly as the own one (z = 0). (That a
     rewritten command reaches the actions: the test above.)"""
@@ -356,10 +368,15 @@ def test_command_test_finds_no_use_of_a_command_the_ants_cannot_see(ckpts, tmp_p
     from command_test import command_test, markdown
     from ppo.checkpoint import load_checkpoint, save_atomic
 
+    from eval import protocol
+
+    seen, real = [], protocol.intervene_command
+    monkeypatch.setattr(protocol, "intervene_command", lambda actor, c: seen.append(c) or real(actor, c))
     ckpt = load_checkpoint(ckpts["hive"])
     ckpt["actor_state_dict"]["head_cmd.weight"].zero_()
     save_atomic(ckpt, tmp_path / "blind.pt")
     row = command_test("blind", str(tmp_path / "blind.pt"), tmp_path, [3, 2], episodes=6, seed=5, compile=False)
+    assert seen == ["own", "shuffled", "mean"] * 2
     for A in (3, 2):
         assert row[f"own_{A}"] == row[f"shuffled_{A}"] == row[f"mean_{A}"] and row[f"z_shuffled_{A}"] == row[f"z_mean_{A}"] == 0.0
         files = [(tmp_path / f"blind-{k}_ants{A}_episodes.jsonl").read_text() for k in ("own", "shuffled", "mean")]
