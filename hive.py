@@ -33,6 +33,7 @@ from typing import Annotated, Literal
 import torch
 import tyro
 
+from eval.policies import CommandError
 from nets.config import ModelConfig
 from ppo.checkpoint import CheckpointError
 from ppo.config import PPOConfig
@@ -294,12 +295,6 @@ def run_eval(args: Eval) -> dict:
     if args.command != "own" and args.ckpt is None:
         raise ConfigError(f"--command {args.command} is for a checkpoint's team command; give --ckpt with it.")
     info = load_checkpoint(args.ckpt)["infos"]["hive"] if args.ckpt else None
-    if args.command != "own":
-        model_info = info.get("model", {})
-        if model_info.get("model") == "mlp" or model_info.get("pooling") == "none":
-            raise ConfigError(f"--command {args.command} needs a team command, and {args.ckpt} is a "
-                              f"{'joint MLP' if model_info.get('model') == 'mlp' else 'HIVE model without pooling'}, "
-                              "which has none; use --command own.")
     trained_ants = info["num_ants"] if info else SimConfig().num_ants
     sizes = parse_team_sizes(args.ants) if args.ants else [trained_ants]
     conditions = dict(barriers=args.barriers, min_barriers=args.min_barriers, cubes=args.cubes,
@@ -570,7 +565,7 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(args, cls):
                 fn(args)
         return 0
-    except (ConfigError, CheckpointError) as e:
+    except (ConfigError, CheckpointError, CommandError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
 

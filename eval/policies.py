@@ -288,6 +288,10 @@ protocol episode has ended plays on and still lends its command); 'mean' the ave
 worlds of this step (the spread removed)."""
 
 
+class CommandError(ValueError):
+    """A command intervention the actor cannot take (an unknown one, or no team command)."""
+
+
 def intervene_command(actor, command: str):
     """Make a HIVE actor's ants act on another command (see COMMANDS) by rewriting the output of
     its head_cmd, the command's part of every ant's head (linear and bias-free, so this is the
@@ -297,12 +301,12 @@ def intervene_command(actor, command: str):
         The hook's handle (``.remove()`` restores the actor), or None for 'own'.
     """
     if command not in COMMANDS:
-        raise ValueError(f"command = {command!r} is not one of {', '.join(COMMANDS)}.")
+        raise CommandError(f"command = {command!r} is not one of {', '.join(COMMANDS)}.")
     if command == "own":
         return None
     if not hasattr(actor, "head_cmd") or getattr(actor, "pooling_name", None) == "none":
         what = "the joint MLP baseline" if not hasattr(actor, "head_cmd") else "a HIVE model without pooling"
-        raise ValueError(f"command = {command!r} needs a team command, and {what} has none; use 'own'.")
+        raise CommandError(f"command = {command!r} needs a team command, and {what} has none; use 'own'.")
 
     def hook(module, inputs, out: torch.Tensor) -> torch.Tensor:  # out (B, W), rollout mode
         if out.dim() != 2:

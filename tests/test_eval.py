@@ -350,9 +350,10 @@ def test_eval_command_is_reported_and_refused_without_a_team_command(ckpts, caps
     assert code == 0 and [r["command"] for r in shuffled["by_ants"]] == ["shuffled", "shuffled"]
     assert seen == ["own", "shuffled", "shuffled"]  # reached the actor of each team size
     nopool = tiny_checkpoint("hive", 3, SimConfig(num_cubes=1, max_barriers=1, max_steps=40), pooling="none")
-    for ckpt, what in ((ckpts["mlp"], "a joint MLP"), (nopool, "a HIVE model without pooling")):
+    for ckpt, what in ((ckpts["mlp"], "the joint MLP baseline"), (nopool, "a HIVE model without pooling")):
         code, err = run(ckpt, "--command", "mean")
-        assert code == 2 and f"is {what}, which has none; use --command own." in err and err.count("\n") == 1
+        assert code == 2 and f"command = 'mean' needs a team command, and {what} has none; use 'own'." in err
+        assert err.count("\n") == 1
     assert hive.main(["eval", "--policy", "scripted", *FAST, "--command", "mean"]) == 2
     assert "--command mean is for a checkpoint's team command" in capsys.readouterr().err
 
