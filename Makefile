@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-leaky-lr1e-3-seed2 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3 train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references eval-command train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-leaky-lr1e-3-seed2 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3 train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references eval-command probe-command train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live table-ablation-live eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -553,6 +553,24 @@ eval-command: $(STAMP)
 		&& mv results/command.md.tmp results/command.md || { rm -f results/command.md.tmp; exit 1; }
 	@echo "wrote results/command.md and results/eval/command/"
 
+# What the command carries (scripts/command_probe.py; RESULTS.md, "What the command carries"):
+# linear probes of the command for facts about the world, beside the mean observation, and where
+# the attention looks, on 256 of the protocol's levels. The dead-command best recipe (a check: its
+# command explains nothing), max pooling (a command that varies, unused), and the runs that use theirs.
+PROBE_CKPTS = \
+	hive-2ep-discrete=results/runs/hive-2ep-discrete/latest.pt \
+	pool-max=results/runs/pool-max/latest.pt \
+	hive-2ep-lr1e-3=results/runs/hive-2ep-lr1e-3/latest.pt \
+	leaky-lr1e-3-1250=results/runs/hive-2ep-discrete-leaky-lr1e-3/model_1250.pt \
+	leaky-lr1e-3-seed2-1250=results/runs/hive-2ep-discrete-leaky-lr1e-3-seed2/model_1250.pt \
+	leaky-lr1e-3-final=results/runs/hive-2ep-discrete-leaky-lr1e-3/latest.pt \
+	lstm-cap10=results/runs/hive-lstm-2ep-cap10/latest.pt \
+	lstm-leaky-final=results/runs/hive-lstm-2ep-cap10-leaky-lr1e-3/latest.pt
+probe-command: $(STAMP)
+	$(PY) scripts/command_probe.py --jsonl results/command_probe.jsonl $(PROBE_CKPTS) > results/command-probe.md.tmp \
+		&& mv results/command-probe.md.tmp results/command-probe.md || { rm -f results/command-probe.md.tmp; exit 1; }
+	@echo "wrote results/command-probe.md and results/command_probe.jsonl"
+
 # The references that play without learning, on the protocol's levels: the straight push, the
 # detour (the same push along the shortest route round the barriers, reading the level) and the
 # detour round only what the team's LiDAR sees now or has seen this episode, at 5 and 8 ants
@@ -598,7 +616,8 @@ table: $(STAMP)
 TEAM_EPISODES ?= 200
 TEAM_MODELS ?= hive:results/checkpoints/hive.pt hive-lstm:results/checkpoints/hive-lstm.pt \
 	hive-2ep:results/runs/hive-2ep/latest.pt hive-2ep-discrete:results/runs/hive-2ep-discrete/latest.pt \
-	hive-lstm-2ep-cap10-avg:results/runs/hive-lstm-2ep-cap10/avg_4625-5124.pt
+	hive-lstm-2ep-cap10-avg:results/runs/hive-lstm-2ep-cap10/avg_4625-5124.pt \
+	hive-lstm-2ep-cap10-leaky-ema:results/checkpoints/hive-lstm-best.pt
 team-size: $(STAMP)
 	mkdir -p results/eval
 	for spec in $(TEAM_MODELS); do name=$${spec%%:*}; ckpt=$${spec#*:}; [ -f $$ckpt ] && $(PY) hive.py eval \

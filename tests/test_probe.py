@@ -1,0 +1,127 @@
+"""scripts/command_probe.py: the probe's regression, the attention summaries and the world facts
+on hand-made inputs, and the recording against the actor it watches."""
+
+import math
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+from command_probe import TARGETS, attention_stats, collect, probe, ridge_r2, world_facts  # noqa: E402
+
+from eval.policies import CommandError  # noqa: E402
+from eval.protocol import evaluation_config  # noqa: E402
+from ppo.checkpoint import load_checkpoint, load_policy, save_atomic  # noqa: E402
+from sim.config import SimConfig  # noqa: E402
+from sim.env import HiveEnv  # noqa: E402
+from sim.levels import start_line_blocked  # noqa: E402
+
+SIM = SimConfig(num_cubes=1, max_barriers=1, max_steps=40)
+
+
+def test_ridge_r2_explains_a_linear_target_and_not_an_unrelated_or_constant_input():
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(400, 6, generator=g)
+    train = torch.arange(400) % 2 == 0
+    noise = torch.randn(400, generator=g)
+    y = torch.stack([x @ torch.tensor([1.0, -2, 0, 0, 3, 0]) + 5, noise, torch.ones(400)], 1)
+    r2 = ridge_r2(x, y, train)
+    assert r2[0] > 0.999  # exactly linear: all but the tiny ridge shrinkage
+    assert -0.05 < r2[1] < 0.05  # unrelated noise: no better than the training mean
+    assert math.isnan(r2[2])  # a target that never varies has no variance to explain
+    const = ridge_r2(torch.full((400, 6), 0.7) + 1e-7 * torch.randn(400, 6, generator=g), y, train)
+    mean_only = 1 - ((y[~train, 0] - y[train, 0].mean()) ** 2).sum() / ((y[~train, 0] - y[~train, 0].mean()) ** 2).sum()
+    assert const[0] == pytest.approx(float(mean_only), abs=1e-6) and const[0] <= 0  # inputs dropped: the mean predicts
+
+
+def test_attention_stats_on_hand_made_weights():
+    mask = torch.tensor([[True, True, True, False], [True, True, True, True], [True, False, False, False]])
+    dist = torch.tensor([[5.0, 1.0, 2.0, 0.0], [4.0, 3.0, 2.0, 1.0], [1.0, 9.0, 9.0, 9.0]])
+    pushing = torch.tensor([[False, True, False, True], [False, False, False, False], [True, False, False, False]])
+    uniform = torch.tensor([[1 / 3, 1 / 3, 1 / 3, 0], [0.25] * 4, [1.0, 0, 0, 0]])
+    s = attention_stats(uniform, mask, dist, pushing)
+    assert s["rows"] == 2  # the one-ant row is left out
+    assert s["entropy"] == pytest.approx(1.0) and s["pushing_weight"] == pytest.approx(1.0)
+    assert s["chance"] == pytest.approx((1 / 3 + 1 / 4) / 2) and s["pushing_rows"] == 1  # pushing ant 3 is inactive
+    on_nearest = torch.tensor([[0.2, 0.6, 0.2, 0], [0.1, 0.1, 0.2, 0.6], [1.0, 0, 0, 0]])
+    s = attention_stats(on_nearest, mask, dist, pushing)
+    assert s["nearest_heaviest"] == 1.0
+    h0 = -(2 * 0.2 * math.log(0.2) + 0.6 * math.log(0.6)) / math.log(3)
+    h1 = -(2 * 0.1 * math.log(0.1) + 0.2 * math.log(0.2) + 0.6 * math.log(0.6)) / math.log(4)
+    assert s["entropy"] == pytest.approx((h0 + h1) / 2)
+    assert s["pushing_weight"] == pytest.approx(0.6 / 0.2)  # row 0 only: ant 1 pushes, ants 0 and 2 do not
+    s = attention_stats(on_nearest.flip(1), mask, dist, pushing)
+    assert s["nearest_heaviest"] == 0.0
+
+
+def test_world_facts_of_a_hand_placed_state():
+    cfg = SIM.replace(num_ants=3)
+    st = HiveEnv(cfg, 2).sim.state
+    mg = st.level.goal_pos + torch.tensor([[8.0, 0.0], [-6.0, 4.0]])  # world 0 is 10 from the goal, world 1 is 4
+    off = torch.tensor([[[1.6, 0.0], [-1.6, 0.0], [0.0, 0.0]],  # x of ants 0-2 from the MacGuffin, per world
+                        [[-1.2, 1.0], [1.2, -1.0], [5.0, 0.0]]])  # y
+    st = st.replace(poly_pos=torch.cat([mg[:, None], st.poly_pos[:, 1:]], 1), ant_pos=mg[:, None] + off,
+                    poly_vel=torch.cat([torch.tensor([[3.0, 0.0], [4.0, 0.0]])[:, None], st.poly_vel[:, 1:]], 1),
+                    ant_active=torch.tensor([[True, True], [True, True], [True, False]]),
+                    step_count=torch.tensor([10, 20]))
+    facts, ant_d, behind = world_facts(cfg, st)
+    f = dict(zip(TARGETS, facts.T))
+    assert torch.allclose(f["goal_distance"], torch.tensor([10.0, 4.0]) / 40)
+    assert torch.allclose(f["speed"], torch.tensor([5.0, 0.0]))
+    assert torch.allclose(f["goal_dir_x"], torch.tensor([-0.8, 0.0])) and torch.allclose(f["goal_dir_y"], torch.tensor([0.6, -1.0]))
+    assert torch.allclose(ant_d, torch.tensor([[2.0, 2.0, 5.0], [1.0, 1.0, 0.0]]))
+    assert torch.allclose(f["ants_at_macguffin"], torch.tensor([2 / 3, 2 / 2]))  # ant 2 of world 1 is inactive
+    assert behind.tolist() == [[True, False, False], [True, False, False]]  # on the far side from the goal
+    assert torch.allclose(f["time"], torch.tensor([10, 20]) / 40)
+
+
+def test_collect_records_the_actors_command_and_weights_in_first_episodes(tiny_checkpoint, tmp_path):
+    ckpt = tiny_checkpoint("hive", 3, SIM)
+    r = collect(ckpt, worlds=6, seed=5, every=10, compile=False)
+    n = len(r["world"])
+    assert 0 < n <= 6 * 4 and r["command"].shape == (n, 16) and r["facts"].shape == (n, len(TARGETS))
+    w = r["attention"]
+    assert torch.allclose(w.sum(1), torch.ones(n)) and (w[~r["mask"]] == 0).all()
+    assert set(r["facts"][:, TARGETS.index("time")].mul(40).round().tolist()) <= {0.0, 10.0, 20.0, 30.0}
+    # the first recorded rows are every world at step 0
+    assert r["world"][:6].tolist() == list(range(6)) and (r["facts"][:6, TARGETS.index("time")] == 0).all()
+    cfg = evaluation_config(load_policy(ckpt)[2], 3, 5)  # at step 0 the line is the start line
+    level = HiveEnv(cfg, 6).sim.state.level
+    assert r["facts"][:6, TARGETS.index("line_blocked")].bool().tolist() == start_line_blocked(cfg, level).tolist()
+    # a command made constant (refine's last linear layer zeroed) explains nothing of any world fact
+    blind = load_checkpoint(ckpt)
+    blind["actor_state_dict"]["refine.3.weight"].zero_()
+    save_atomic(blind, tmp_path / "blind.pt")
+    out = probe(str(tmp_path / "blind.pt"), worlds=6, seed=5, every=10, compile=False)
+    assert out["command_spread"] == 0.0
+    assert all(v <= 1e-6 or math.isnan(v) for v in out["r2_command"].values())
+    assert out["r2_obs_mean"]["time"] > 0.99  # the observation carries the steps remaining
+
+
+def test_probe_refuses_models_without_a_team_command(tiny_checkpoint):
+    for model, pooling, what in (("mlp", "attention", "the joint MLP baseline"), ("hive", "none", "a HIVE model without pooling")):
+        ckpt = tiny_checkpoint(model, 3, SIM, pooling=pooling)
+        with pytest.raises(CommandError, match=f"is {what}, which has no team command to probe"):
+            collect(ckpt, worlds=4, seed=5, every=10, compile=False)
+
+
+def test_probe_cli_writes_a_line_per_checkpoint_and_refuses_in_one_sentence(tiny_checkpoint, tmp_path, monkeypatch, capsys):
+    import json
+
+    import command_probe
+
+    hive_ckpt, mlp_ckpt = tiny_checkpoint("hive", 3, SIM), tiny_checkpoint("mlp", 3, SIM)
+    out = tmp_path / "probe.jsonl"
+    monkeypatch.setattr(sys, "argv", ["command_probe.py", "--worlds", "4", "--no-compile", "--jsonl", str(out),
+                                      f"a={hive_ckpt}", hive_ckpt])
+    command_probe.main()
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [r["name"] for r in rows] == ["a", "latest.pt"] and rows[0]["r2_command"] == rows[1]["r2_command"]
+    table = capsys.readouterr().out.splitlines()
+    assert table[0].startswith("| checkpoint | goal_distance R² (obs mean) |") and table[2].startswith("| `a` | ")
+    monkeypatch.setattr(sys, "argv", ["command_probe.py", "--worlds", "4", "--no-compile", "--jsonl", str(out), mlp_ckpt])
+    with pytest.raises(SystemExit, match="is the joint MLP baseline, which has no team command to probe"):
+        command_probe.main()
+    assert len(out.read_text().splitlines()) == 2  # the refusal wrote nothing
