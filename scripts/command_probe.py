@@ -6,15 +6,18 @@ Each checkpoint plays the protocol's first ``--worlds`` held-out levels (greedy 
 trained team size), and every ``--every`` steps of each world's first episode records:
 
 - the command the ants act on (`HiveModel.last_command`: the pooled and refined messages, or the
-  hive mind's c_{t-1}), and, as a baseline, the mean of the active ants' raw observations;
+  hive mind's c_{t-1}; for a recurrent model step 0 is left out, where c_{-1} is zero in every
+  world), and, as a baseline, the mean of the active ants' raw observations;
 - facts about the world, none of which any single ant observes directly (TARGETS);
-- the weight each ant's message got in the pooling (`last_attention`, the mean over heads), with
+- the weight each ant's message got in the pooling (`last_attention`, the mean over heads; for a
+  recurrent model this step's pooling, which feeds c_t, one step after the recorded c_{t-1}), with
   each ant's distance to the MacGuffin and whether it stands on its pushing side.
 
 A ridge regression fitted on the even worlds and scored on the odd ones gives, per fact, the share
-of its variance the command explains linearly (R^2 on held-out levels; 0 for a constant command),
+of its variance the command explains linearly (R^2 on held-out levels; at most 0 for a constant command),
 beside the share the mean observation explains. The attention is summarised by its entropy over
-log(active ants) (1: every ant weighed alike), how often the heaviest ant is the one nearest the
+log(active ants) (1: every ant weighed alike; each row's weights are first scaled to sum to 1,
+which max pooling's shares of the maxima need not), how often the heaviest ant is the one nearest the
 MacGuffin (chance: 1 / ants), and the weight of the ants pushing it relative to the rest.
 Prints two markdown tables (the probes, the attention); --jsonl also writes one JSON line per
 checkpoint. HIVE checkpoints with pooling only.
@@ -94,7 +97,7 @@ def collect(ckpt: str, worlds: int, seed: int, every: int, compile: bool = True)
         out = act(obs, st)  # sets the actor's last_command and last_attention for this state
         t = clock[0]
         clock[0] += 1
-        if t % every == 0:
+        if t % every == 0 and (t > 0 or not actor.is_recurrent):  # a recurrent c_{-1} is zero everywhere
             keep = st.step_count == t  # the world is still in its first episode
             mask = obs["mask"].bool()
             facts, ant_d, pushing = world_facts(cfg, st)
@@ -134,7 +137,8 @@ def attention_stats(weights: torch.Tensor, mask: torch.Tensor, ant_distance: tor
                     pushing: torch.Tensor) -> dict[str, float]:
     """Summaries of the pooling's weights (N, A) over the rows with at least two active ants.
 
-    entropy: the weights' entropy over log(active ants), averaged (1: all alike);
+    entropy: the entropy of the weights (scaled to sum to 1 per row) over log(active ants),
+    averaged (1: all alike);
     nearest_heaviest: share of rows whose heaviest ant is the one nearest the MacGuffin, and
     chance, the same share for a uniformly random pick (mean of 1 / active ants);
     pushing_weight: over the rows with both pushing and other active ants, the mean weight of a
@@ -143,6 +147,7 @@ def attention_stats(weights: torch.Tensor, mask: torch.Tensor, ant_distance: tor
     rows = n >= 2
     w, m, d, p = weights[rows].double(), mask[rows], ant_distance[rows], pushing[rows] & mask[rows]
     n = n[rows].double()
+    w = w / w.sum(1, keepdim=True).clamp_min(1e-30)  # max pooling's shares of the maxima need not sum to 1
     ent = -(torch.where(w > 0, w * w.clamp_min(1e-30).log(), 0.0)).sum(1) / n.log()
     heavy = w.masked_fill(~m, -1.0).argmax(1)
     nearest = d.masked_fill(~m, math.inf).argmin(1)
@@ -157,13 +162,15 @@ def attention_stats(weights: torch.Tensor, mask: torch.Tensor, ant_distance: tor
 
 def probe(ckpt: str, worlds: int = 256, seed: int = 5, every: int = 10, compile: bool = True) -> dict:
     """`collect`, then the held-out R^2 per target from the command and from the mean
-    observation (fitted on even worlds, scored on odd ones), and `attention_stats`."""
+    observation (fitted on even worlds, scored on odd ones), and `attention_stats`.
+    ``command_std_over_obs_mean_std``: the command's std over the samples, averaged over its units,
+    over the same of the mean observation (0 for a constant command; not training's command_spread)."""
     r = collect(ckpt, worlds, seed, every, compile)
     train = r["world"] % 2 == 0
     cmd, base = ridge_r2(r["command"], r["facts"], train), ridge_r2(r["obs_mean"], r["facts"], train)
-    spread = r["command"].std(0).mean() / r["obs_mean"].std(0).mean()
+    ratio = r["command"].std(0).mean() / r["obs_mean"].std(0).mean()
     return {"checkpoint": ckpt, "worlds": worlds, "seed": seed, "every": every, "samples": len(train),
-            "command_spread": float(spread),
+            "command_std_over_obs_mean_std": float(ratio),
             "r2_command": dict(zip(TARGETS, map(float, cmd))), "r2_obs_mean": dict(zip(TARGETS, map(float, base))),
             "attention": attention_stats(r["attention"], r["mask"], r["ant_distance"], r["pushing"])}
 

@@ -1,6 +1,7 @@
 """scripts/command_probe.py: the probe's regression, the attention summaries and the world facts
 on hand-made inputs, and the recording against the actor it watches."""
 
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -75,6 +76,18 @@ def test_world_facts_of_a_hand_placed_state():
     assert torch.allclose(f["ants_at_macguffin"], torch.tensor([2 / 3, 2 / 2]))  # ant 2 of world 1 is inactive
     assert behind.tolist() == [[True, False, False], [True, False, False]]  # on the far side from the goal
     assert torch.allclose(f["time"], torch.tensor([10, 20]) / 40)
+    # line_blocked follows the MacGuffin: a barrier placed across its line now, wherever it started
+    k = 1 + cfg.num_cubes  # the first barrier slot
+    mid = (mg + st.level.goal_pos) / 2
+    wall = st.level.poly_local[:, k].abs().amax(1)  # (2, B) the barrier's half extents
+    lv = dataclasses.replace(st.level, poly_active=st.level.poly_active.clone())
+    lv.poly_active[k] = True
+    pos = st.poly_pos.clone()
+    pos[:, k] = mid
+    pos[:, k, 1] = mid[:, 1] + 2 * wall[:, 1] + 10.0  # world 1: moved well off the line
+    st2 = st.replace(poly_pos=pos, level=dataclasses.replace(lv, poly_pos=pos.clone()))
+    blocked = dict(zip(TARGETS, world_facts(cfg, st2)[0].T))["line_blocked"]
+    assert blocked.tolist() == [1.0, 0.0]
 
 
 def test_collect_records_the_actors_command_and_weights_in_first_episodes(tiny_checkpoint, tmp_path):
@@ -95,9 +108,17 @@ def test_collect_records_the_actors_command_and_weights_in_first_episodes(tiny_c
     blind["actor_state_dict"]["refine.3.weight"].zero_()
     save_atomic(blind, tmp_path / "blind.pt")
     out = probe(str(tmp_path / "blind.pt"), worlds=6, seed=5, every=10, compile=False)
-    assert out["command_spread"] == 0.0
+    assert out["command_std_over_obs_mean_std"] == 0.0
     assert all(v <= 1e-6 or math.isnan(v) for v in out["r2_command"].values())
     assert out["r2_obs_mean"]["time"] > 0.99  # the observation carries the steps remaining
+
+
+def test_collect_leaves_out_the_recurrent_models_zero_first_command(tiny_checkpoint):
+    ckpt = tiny_checkpoint("hive-lstm", 3, SIM)
+    r = collect(ckpt, worlds=6, seed=5, every=10, compile=False)
+    steps = r["facts"][:, TARGETS.index("time")].mul(40).round()
+    assert len(steps) and (steps > 0).all() and set(steps.tolist()) <= {10.0, 20.0, 30.0}
+    assert (r["command"].abs().sum(1) > 0).all()  # c_{t-1} after a step is no longer the zero state
 
 
 def test_probe_refuses_models_without_a_team_command(tiny_checkpoint):
@@ -118,7 +139,9 @@ def test_probe_cli_writes_a_line_per_checkpoint_and_refuses_in_one_sentence(tiny
                                       f"a={hive_ckpt}", hive_ckpt])
     command_probe.main()
     rows = [json.loads(line) for line in out.read_text().splitlines()]
-    assert [r["name"] for r in rows] == ["a", "latest.pt"] and rows[0]["r2_command"] == rows[1]["r2_command"]
+    assert [r["name"] for r in rows] == ["a", "latest.pt"]
+    r2 = [torch.tensor(list(r["r2_command"].values())) for r in rows]
+    assert torch.allclose(r2[0], r2[1], equal_nan=True)  # the same checkpoint probes the same
     table = capsys.readouterr().out.splitlines()
     assert table[0].startswith("| checkpoint | goal_distance R² (obs mean) |") and table[2].startswith("| `a` | ")
     monkeypatch.setattr(sys, "argv", ["command_probe.py", "--worlds", "4", "--no-compile", "--jsonl", str(out), mlp_ckpt])
