@@ -292,6 +292,14 @@ class CommandError(ValueError):
     """A command intervention the actor cannot take (an unknown one, or no team command)."""
 
 
+def lacks_team_command(actor) -> str | None:
+    """What the actor is if it has no team command ('the joint MLP baseline', 'a HIVE model
+    without pooling'), for refusals; None for a HIVE actor with pooling."""
+    if not hasattr(actor, "head_cmd"):
+        return "the joint MLP baseline"
+    return "a HIVE model without pooling" if getattr(actor, "pooling_name", None) == "none" else None
+
+
 def intervene_command(actor, command: str):
     """Make a HIVE actor's ants act on another command (see COMMANDS) by rewriting the output of
     its head_cmd, the command's part of every ant's head (linear and bias-free, so this is the
@@ -304,8 +312,7 @@ def intervene_command(actor, command: str):
         raise CommandError(f"command = {command!r} is not one of {', '.join(COMMANDS)}.")
     if command == "own":
         return None
-    if not hasattr(actor, "head_cmd") or getattr(actor, "pooling_name", None) == "none":
-        what = "the joint MLP baseline" if not hasattr(actor, "head_cmd") else "a HIVE model without pooling"
+    if what := lacks_team_command(actor):
         raise CommandError(f"command = {command!r} needs a team command, and {what} has none; use 'own'.")
 
     def hook(module, inputs, out: torch.Tensor) -> torch.Tensor:  # out (B, W), rollout mode

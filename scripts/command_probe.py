@@ -37,7 +37,7 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from eval.policies import CommandError, actor_policy  # noqa: E402
+from eval.policies import CommandError, actor_policy, lacks_team_command  # noqa: E402
 from eval.protocol import evaluation_config, run_episodes  # noqa: E402
 from ppo.checkpoint import CheckpointError, load_policy  # noqa: E402
 from sim.config import SimConfig  # noqa: E402
@@ -83,9 +83,8 @@ def collect(ckpt: str, worlds: int, seed: int, every: int, compile: bool = True)
         command (N, W), obs_mean (N, D), facts (N, len(TARGETS)), attention, ant_distance,
         pushing and mask (N, A), world (N,): one row per world and recorded step.
     """
-    actor, model, trained = load_policy(ckpt)
-    if model.model == "mlp" or model.pooling == "none":
-        what = "the joint MLP baseline" if model.model == "mlp" else "a HIVE model without pooling"
+    actor, _, trained = load_policy(ckpt)
+    if what := lacks_team_command(actor):
         raise CommandError(f"checkpoint {ckpt} is {what}, which has no team command to probe.")
     cfg = evaluation_config(trained, trained.num_ants, seed)
     act = actor_policy(actor)
@@ -106,7 +105,8 @@ def collect(ckpt: str, worlds: int, seed: int, every: int, compile: bool = True)
             for k, v in (("command", actor.last_command), ("obs_mean", obs_mean), ("facts", facts),
                          ("attention", actor.last_attention), ("ant_distance", ant_d), ("pushing", pushing),
                          ("mask", mask), ("world", torch.arange(len(keep), device=keep.device))):
-                rows[k].append(v[keep].float().cpu() if k not in ("mask", "pushing", "world") else v[keep].cpu())
+                v = v[keep].cpu()
+                rows[k].append(v.float() if v.is_floating_point() else v)  # a bf16 command as fp32
         return out
 
     run_episodes(policy, cfg, worlds, compile=compile, progress=False, reset=actor.reset)
