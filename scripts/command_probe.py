@@ -15,12 +15,20 @@ trained team size), and every ``--every`` steps of each world's first episode re
 
 A ridge regression fitted on the even worlds and scored on the odd ones gives, per fact, the share
 of its variance the command explains linearly (R^2 on held-out levels; at most 0 for a constant command),
-beside the share the mean observation explains. The attention is summarised by its entropy over
+beside the share the mean observation explains. Its penalty is chosen per fact from RIDGES inside the
+even worlds (fitted on those of id 0 mod 4, checked on those of id 2 mod 4), never on the scored ones. The attention is summarised by its entropy over
 log(active ants) (1: every ant weighed alike; each row's weights are first scaled to sum to 1,
 which max pooling's shares of the maxima need not), how often the heaviest ant is the one nearest the
 MacGuffin (chance: 1 / ants), and the weight of the ants pushing it relative to the rest.
-Prints two markdown tables (the probes, the attention); --jsonl also writes one JSON line per
-checkpoint. HIVE checkpoints with pooling only.
+
+One fact needs a memory: on the rows where no barrier across the MacGuffin's line to the goal has
+been in the team's sight for the last GAP steps (`sim.lidar.seen_barriers`, tracked every step),
+whether one that stands there was seen earlier in the episode (`memory_facts`). What the team sees
+now cannot tell it; a command that explains it beyond what the non-recurrent commands and the mean
+observation do carries a memory of the barriers.
+
+Prints three markdown tables (the probes, the memory probe, the attention); --jsonl also writes one
+JSON line per checkpoint. HIVE checkpoints with pooling only.
 """
 
 from __future__ import annotations
@@ -41,7 +49,8 @@ from eval.policies import CommandError, actor_policy, lacks_team_command  # noqa
 from eval.protocol import evaluation_config, run_episodes  # noqa: E402
 from ppo.checkpoint import CheckpointError, load_policy  # noqa: E402
 from sim.config import SimConfig  # noqa: E402
-from sim.levels import start_line_blocked  # noqa: E402
+from sim import lidar, physics  # noqa: E402
+from sim.levels import start_line_blocked, start_line_crossings  # noqa: E402
 from sim.state import State  # noqa: E402
 
 NEAR = 3.0
@@ -52,7 +61,14 @@ from the MacGuffin to the goal now (1 or 0); speed: the MacGuffin's speed; ants_
 share of active ants within NEAR of it; goal_dir_x, _y: the unit vector from the MacGuffin to the
 goal, world frame; time: steps taken / max steps."""
 RIDGE = 1e-3
-"""Ridge penalty per sample on standardised inputs."""
+"""Ridge penalty per sample on standardised inputs, where one is not chosen."""
+RIDGES = (1e-3, 1e-2, 1e-1, 1.0, 10.0)
+"""The penalties `fit_r2` chooses from. A fixed 1e-3 overfitted the recurrent commands: the hive
+mind's saturated units vary by 1e-8 to 1e-6 on the fitting rows, standardising blows them up,
+and the held-out R^2 fell to -3.3 on one fact where a penalty of 1e-2 or more gives about 0."""
+GAP = 10
+"""The memory probe's rows: no barrier across the line in sight for this many steps (now included),
+so that a recurrent command c_{t-1}, made one step before, cannot have seen it either."""
 
 
 def world_facts(cfg: SimConfig, st: State) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -75,13 +91,30 @@ def world_facts(cfg: SimConfig, st: State) -> tuple[torch.Tensor, torch.Tensor, 
     return facts, ant_d.T, behind.T
 
 
+def memory_facts(cfg: SimConfig, st: State, last_seen: torch.Tensor, t: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The memory probe's rows and target at step ``t``, given the last step each barrier was in
+    the team's sight (``last_seen`` (M, B), -1 for never; this step's sightings included).
+
+    Returns:
+        rows: no barrier across the MacGuffin's line to the goal now was in sight in the last GAP
+            steps (B,) bool;
+        target: a barrier across the line now was seen before them (B,) float.
+    """
+    across = start_line_crossings(cfg, dataclasses.replace(st.level, poly_pos=st.poly_pos))  # (M, B)
+    recent = last_seen > t - GAP
+    rows = ~(across & recent).any(0)
+    target = (across & (last_seen >= 0) & ~recent).any(0)
+    return rows, target.float()
+
+
 def collect(ckpt: str, worlds: int, seed: int, every: int, compile: bool = True) -> dict[str, torch.Tensor]:
     """Play the first ``worlds`` evaluation levels and record, every ``every`` steps of each
     world's first episode, the command, the mean observation, TARGETS and the pooling's weights.
 
     Returns:
         command (N, W), obs_mean (N, D), facts (N, len(TARGETS)), attention, ant_distance,
-        pushing and mask (N, A), world (N,): one row per world and recorded step.
+        pushing and mask (N, A), world (N,), and the memory probe's memory_rows (N,) bool and
+        remembered (N,) (`memory_facts`): one row per world and recorded step.
     """
     actor, _, trained = load_policy(ckpt)
     if what := lacks_team_command(actor):
@@ -89,22 +122,30 @@ def collect(ckpt: str, worlds: int, seed: int, every: int, compile: bool = True)
     cfg = evaluation_config(trained, trained.num_ants, seed)
     act = actor_policy(actor)
     rows: dict[str, list[torch.Tensor]] = {k: [] for k in ("command", "obs_mean", "facts", "attention",
-                                                            "ant_distance", "pushing", "mask", "world")}
+                                                            "ant_distance", "pushing", "mask", "world",
+                                                            "memory_rows", "remembered")}
     clock = [0]
+    last_seen = [torch.empty(0)]
 
     def policy(obs, st):
         out = act(obs, st)  # sets the actor's last_command and last_attention for this state
         t = clock[0]
         clock[0] += 1
+        seen = lidar.seen_barriers(cfg, st, physics.polygon_geometry(st))[2]  # (M, B), every step
+        if t == 0:
+            last_seen[0] = torch.full(seen.shape, -1, dtype=torch.long, device=seen.device)
+        last_seen[0] = torch.where(seen, t, last_seen[0])  # first episodes only are recorded: no reset needed
         if t % every == 0 and (t > 0 or not actor.is_recurrent):  # a recurrent c_{-1} is zero everywhere
             keep = st.step_count == t  # the world is still in its first episode
             mask = obs["mask"].bool()
             facts, ant_d, pushing = world_facts(cfg, st)
+            memory_rows, remembered = memory_facts(cfg, st, last_seen[0], t)
             m = mask.float()
             obs_mean = (obs["ants"] * m[..., None]).sum(1) / m.sum(1, keepdim=True).clamp_min(1)
             for k, v in (("command", actor.last_command), ("obs_mean", obs_mean), ("facts", facts),
                          ("attention", actor.last_attention), ("ant_distance", ant_d), ("pushing", pushing),
-                         ("mask", mask), ("world", torch.arange(len(keep), device=keep.device))):
+                         ("mask", mask), ("world", torch.arange(len(keep), device=keep.device)),
+                         ("memory_rows", memory_rows), ("remembered", remembered)):
                 v = v[keep].cpu()
                 rows[k].append(v.float() if v.is_floating_point() else v)  # a bf16 command as fp32
         return out
@@ -131,6 +172,22 @@ def ridge_r2(x: torch.Tensor, y: torch.Tensor, train: torch.Tensor, ridge: float
     sst = ((yv - yv.mean(0)) ** 2).sum(0)
     r2 = 1 - ((yv - pred) ** 2).sum(0) / sst
     return torch.where(sst > 0, r2, torch.nan).float()
+
+
+def fit_r2(x: torch.Tensor, y: torch.Tensor, world: torch.Tensor, grid: tuple[float, ...] = RIDGES) -> tuple[torch.Tensor, torch.Tensor]:
+    """`ridge_r2` fitted on the even worlds and scored on the odd ones, each target's penalty
+    chosen from ``grid`` by the R^2 of a fit on the worlds of id 0 mod 4 scored on those of id 2 mod 4.
+
+    Returns:
+        r2 (K,) on the odd worlds, and the penalty chosen per target (K,).
+    """
+    train = world % 2 == 0
+    inner = world[train] % 4 == 0
+    checks = torch.stack([ridge_r2(x[train], y[train], inner, lam) for lam in grid])  # (G, K)
+    best = torch.nan_to_num(checks, nan=-math.inf).argmax(0)  # (K,)
+    scores = torch.stack([ridge_r2(x, y, train, lam) for lam in grid])  # (G, K)
+    lams = torch.tensor(grid, dtype=torch.float64)[best]
+    return scores.gather(0, best[None])[0], lams
 
 
 def attention_stats(weights: torch.Tensor, mask: torch.Tensor, ant_distance: torch.Tensor,
@@ -162,16 +219,21 @@ def attention_stats(weights: torch.Tensor, mask: torch.Tensor, ant_distance: tor
 
 def probe(ckpt: str, worlds: int = 256, seed: int = 5, every: int = 10, compile: bool = True) -> dict:
     """`collect`, then the held-out R^2 per target from the command and from the mean
-    observation (fitted on even worlds, scored on odd ones), and `attention_stats`.
+    observation (`fit_r2`: fitted on even worlds, scored on odd ones), and `attention_stats`.
     ``command_std_over_obs_mean_std``: the command's std over the samples, averaged over its units,
     over the same of the mean observation (0 for a constant command; not training's command_spread)."""
     r = collect(ckpt, worlds, seed, every, compile)
-    train = r["world"] % 2 == 0
-    cmd, base = ridge_r2(r["command"], r["facts"], train), ridge_r2(r["obs_mean"], r["facts"], train)
+    (cmd, cmd_lam), (base, _) = fit_r2(r["command"], r["facts"], r["world"]), fit_r2(r["obs_mean"], r["facts"], r["world"])
     ratio = r["command"].std(0).mean() / r["obs_mean"].std(0).mean()
-    return {"checkpoint": ckpt, "worlds": worlds, "seed": seed, "every": every, "samples": len(train),
+    m = r["memory_rows"]
+    y = r["remembered"][m, None]
+    memory = {"rows": int(m.sum()), "positive": float(y.mean()) if len(y) else math.nan, "gap": GAP,
+              "r2_command": float(fit_r2(r["command"][m], y, r["world"][m])[0][0]) if len(y) else math.nan,
+              "r2_obs_mean": float(fit_r2(r["obs_mean"][m], y, r["world"][m])[0][0]) if len(y) else math.nan}
+    return {"checkpoint": ckpt, "worlds": worlds, "seed": seed, "every": every, "samples": len(r["world"]),
             "command_std_over_obs_mean_std": float(ratio),
             "r2_command": dict(zip(TARGETS, map(float, cmd))), "r2_obs_mean": dict(zip(TARGETS, map(float, base))),
+            "ridge_command": dict(zip(TARGETS, map(float, cmd_lam))), "memory": memory,
             "attention": attention_stats(r["attention"], r["mask"], r["ant_distance"], r["pushing"])}
 
 
@@ -181,6 +243,11 @@ def markdown(rows: list[dict]) -> str:
     for r in rows:
         lines.append("| " + " | ".join([f"`{r['name']}`"] + [f"{r['r2_command'][t]:.2f} ({r['r2_obs_mean'][t]:.2f})"
                                                            for t in TARGETS]) + " |")
+    lines += ["", f"| checkpoint | a barrier across the line, out of sight {GAP} steps, seen before: R² (obs mean) | "
+              "rows | share seen before |", "|---|---|---|---|"]
+    for r in rows:
+        m = r["memory"]
+        lines.append(f"| `{r['name']}` | {m['r2_command']:.2f} ({m['r2_obs_mean']:.2f}) | {m['rows']} | {m['positive']:.3f} |")
     lines += ["", "| checkpoint | entropy / log A | heaviest = nearest (chance) | pushing ant's weight / other's |",
               "|---|---|---|---|"]
     for r in rows:

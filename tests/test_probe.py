@@ -10,7 +10,7 @@ import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-from command_probe import TARGETS, attention_stats, collect, probe, ridge_r2, world_facts  # noqa: E402
+from command_probe import GAP, RIDGES, TARGETS, attention_stats, collect, fit_r2, memory_facts, probe, ridge_r2, world_facts  # noqa: E402
 
 from eval.policies import CommandError  # noqa: E402
 from eval.protocol import evaluation_config  # noqa: E402
@@ -37,6 +37,24 @@ def test_ridge_r2_explains_a_linear_target_and_not_an_unrelated_or_constant_inpu
     assert const[0] == pytest.approx(float(mean_only), abs=1e-6) and const[0] <= 0  # inputs dropped: the mean predicts
 
 
+def test_fit_r2_chooses_each_penalty_inside_the_fitted_worlds():
+    g = torch.Generator().manual_seed(1)
+    world = torch.arange(48).repeat_interleave(3)  # 48 worlds x 3 rows: 36 rows to choose on, 72 to score
+    x = torch.randn(len(world), 40, generator=g)
+    signal = x[:, 0] + torch.randn(len(world), generator=g)  # one useful input of 40: a small penalty overfits
+    y = torch.stack([signal, 2 * x[:, 1] - x[:, 2]], 1)  # and an exactly linear target: it needs none
+    r2, lam = fit_r2(x, y, world)
+    train = world % 2 == 0
+    assert lam[0] > RIDGES[0] and lam[1] == RIDGES[0]
+    assert r2[0] > ridge_r2(x, y, train, RIDGES[0])[0] + 0.1  # the overfitted fit scores worse on the odd worlds
+    assert r2[1] > 0.99
+    for k in range(2):  # what is returned is the plain fit at the chosen penalty
+        assert r2[k] == pytest.approx(float(ridge_r2(x, y, train, float(lam[k]))[k]))
+    y_scored = y.clone()
+    y_scored[~train] = torch.randn(int((~train).sum()), 2, generator=g)  # the scored worlds play no part in the choice
+    assert torch.equal(fit_r2(x, y_scored, world)[1], lam)
+
+
 def test_attention_stats_on_hand_made_weights():
     mask = torch.tensor([[True, True, True, False], [True, True, True, True], [True, False, False, False]])
     dist = torch.tensor([[5.0, 1.0, 2.0, 0.0], [4.0, 3.0, 2.0, 1.0], [1.0, 9.0, 9.0, 9.0]])
@@ -57,7 +75,7 @@ def test_attention_stats_on_hand_made_weights():
     assert s["nearest_heaviest"] == 0.0
 
 
-def test_world_facts_of_a_hand_placed_state():
+def test_world_facts_and_memory_facts_of_a_hand_placed_state():
     cfg = SIM.replace(num_ants=3)
     st = HiveEnv(cfg, 2).sim.state
     mg = st.level.goal_pos + torch.tensor([[8.0, 0.0], [-6.0, 4.0]])  # world 0 is 10 from the goal, world 1 is 4
@@ -88,6 +106,15 @@ def test_world_facts_of_a_hand_placed_state():
     st2 = st.replace(poly_pos=pos, level=dataclasses.replace(lv, poly_pos=pos.clone()))
     blocked = dict(zip(TARGETS, world_facts(cfg, st2)[0].T))["line_blocked"]
     assert blocked.tolist() == [1.0, 0.0]
+    # the memory probe: world 0's barrier stands across the line, world 1's does not
+    t = 50
+    for last, rows, target in (([t - 3, t - 3], [False, True], [0.0, 0.0]),  # in sight lately: not a memory row
+                               ([t - GAP + 1, t - GAP], [False, True], [0.0, 0.0]),  # the window's edge
+                               ([t - GAP, t - GAP], [True, True], [1.0, 0.0]),  # seen just before the window
+                               ([5, 5], [True, True], [1.0, 0.0]),
+                               ([-1, -1], [True, True], [0.0, 0.0])):  # never seen: nothing to remember
+        r, y = memory_facts(cfg, st2, torch.tensor([last]), t)
+        assert r.tolist() == rows and y.tolist() == target, last
 
 
 def test_collect_records_the_actors_command_and_weights_in_first_episodes(tiny_checkpoint, tmp_path):
@@ -103,6 +130,8 @@ def test_collect_records_the_actors_command_and_weights_in_first_episodes(tiny_c
     cfg = evaluation_config(load_policy(ckpt)[2], 3, 5)  # at step 0 the line is the start line
     level = HiveEnv(cfg, 6).sim.state.level
     assert r["facts"][:6, TARGETS.index("line_blocked")].bool().tolist() == start_line_blocked(cfg, level).tolist()
+    assert r["memory_rows"].shape == r["remembered"].shape == (n,) and r["memory_rows"].dtype == torch.bool
+    assert (r["remembered"][:6] == 0).all()  # at step 0 nothing was seen before
     # a command made constant (refine's last linear layer zeroed) explains nothing of any world fact
     blind = load_checkpoint(ckpt)
     blind["actor_state_dict"]["refine.3.weight"].zero_()
