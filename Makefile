@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-leaky-lr1e-3-seed2 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2 train-hive-lstm-2ep-cap10-leaky train-hive-lstm-2ep-cap10-plain-lr1e-3 train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2 train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references eval-command probe-command train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-leaky-lr1e-3-seed2 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2 train-hive-lstm-2ep-cap10-leaky train-hive-lstm-2ep-cap10-plain-lr1e-3 train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2 train-hive-2ep-cap10-leaky-lr1e-3 train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references eval-command probe-command train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live table-ablation-live eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -298,6 +298,15 @@ train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2: PRECISION = --no-bf16
 train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2: SEED = 2
 train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2: $(STAMP)
 	$(call train_run,hive-lstm-2ep-cap10-plain-lr1e-3-seed2,--model hive-lstm --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --ppo.schedule fixed --ppo.learning-rate 1e-3)
+
+# The best recurrent recipe (train-hive-lstm-2ep-cap10-leaky-lr1e-3: Gaussian actions, std capped
+# at 10, a leaky plain command, Adam's rate fixed at 1e-3) with the non-recurrent model, seed 1:
+# is its 0.906 / 0.912 the LSTM's, or the open command's? The same flags with discrete actions are
+# train-hive-2ep-discrete-leaky-lr1e-3 (RESULTS.md, "The best recurrent recipe without the LSTM").
+train-hive-2ep-cap10-leaky-lr1e-3: ITERS = 12000
+train-hive-2ep-cap10-leaky-lr1e-3: PRECISION = --no-bf16
+train-hive-2ep-cap10-leaky-lr1e-3: $(STAMP)
+	$(call train_run,hive-2ep-cap10-leaky-lr1e-3,--model hive --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
 
 # Second seeds of the pair (--seed 2), each to 20.5M env-steps (iteration 1,250), so that the leaky
 # command's lead over no pooling is measured across two training seeds, not one
