@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-leaky-lr1e-3-seed2 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2 train-hive-lstm-2ep-cap10-leaky train-hive-lstm-2ep-cap10-plain-lr1e-3 train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2 train-hive-2ep-cap10-leaky-lr1e-3 train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references eval-command probe-command train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-leaky-lr1e-3-seed2 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2 train-hive-lstm-2ep-cap10-leaky train-hive-lstm-2ep-cap10-plain-lr1e-3 train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2 train-hive-2ep-cap10-leaky-lr1e-3 train-hive-2ep-cap10-leaky-lr1e-3-seed2 train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references eval-command probe-command train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live table-ablation-live eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -308,6 +308,15 @@ train-hive-2ep-cap10-leaky-lr1e-3: PRECISION = --no-bf16
 train-hive-2ep-cap10-leaky-lr1e-3: $(STAMP)
 	$(call train_run,hive-2ep-cap10-leaky-lr1e-3,--model hive --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
 
+# Its second seed (--seed 2): the first made the best non-recurrent running average inside the 2
+# hours, so a second says whether that comes with the recipe or the seed (RESULTS.md, "The best
+# recurrent recipe without the LSTM"); resumable across sessions from results/runs/.
+train-hive-2ep-cap10-leaky-lr1e-3-seed2: ITERS = 12000
+train-hive-2ep-cap10-leaky-lr1e-3-seed2: PRECISION = --no-bf16
+train-hive-2ep-cap10-leaky-lr1e-3-seed2: SEED = 2
+train-hive-2ep-cap10-leaky-lr1e-3-seed2: $(STAMP)
+	$(call train_run,hive-2ep-cap10-leaky-lr1e-3-seed2,--model hive --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+
 # Second seeds of the pair (--seed 2), each to 20.5M env-steps (iteration 1,250), so that the leaky
 # command's lead over no pooling is measured across two training seeds, not one
 # (RESULTS.md, "Do the ants use the command?").
@@ -598,8 +607,9 @@ eval-command: $(STAMP)
 
 # What the command carries (scripts/command_probe.py; RESULTS.md, "What the command carries"):
 # linear probes of the command for facts about the world, beside the mean observation, and where
-# the attention looks, on 256 of the protocol's levels. The dead-command best recipe (a check: its
-# command explains nothing), max pooling (a command that varies, unused), and the runs that use theirs.
+# the attention looks, on 256 of the protocol's levels, and for the recurrent runs the same of the
+# LSTM's cell state. The dead-command best recipe (a check: its command explains nothing), max
+# pooling (a command that varies, unused), and the runs that use theirs.
 PROBE_CKPTS = \
 	hive-2ep-discrete=results/runs/hive-2ep-discrete/latest.pt \
 	pool-max=results/runs/pool-max/latest.pt \
@@ -610,7 +620,9 @@ PROBE_CKPTS = \
 	lstm-cap10=results/runs/hive-lstm-2ep-cap10/latest.pt \
 	lstm-leaky-final=results/runs/hive-lstm-2ep-cap10-leaky-lr1e-3/latest.pt \
 	lstm-leaky-seed2-final=results/runs/hive-lstm-2ep-cap10-leaky-lr1e-3-seed2/latest.pt \
-	lstm-plain-lr1e-3-final=results/runs/hive-lstm-2ep-cap10-plain-lr1e-3/latest.pt
+	lstm-plain-lr1e-3-final=results/runs/hive-lstm-2ep-cap10-plain-lr1e-3/latest.pt \
+	lstm-plain-lr1e-3-seed2-final=results/runs/hive-lstm-2ep-cap10-plain-lr1e-3-seed2/latest.pt \
+	cap10-leaky-lr1e-3-final=results/runs/hive-2ep-cap10-leaky-lr1e-3/latest.pt
 probe-command: $(STAMP)
 	$(PY) scripts/command_probe.py --jsonl results/command_probe.jsonl $(PROBE_CKPTS) > results/command-probe.md.tmp \
 		&& mv results/command-probe.md.tmp results/command-probe.md || { rm -f results/command-probe.md.tmp; exit 1; }

@@ -8,6 +8,8 @@ trained team size), and every ``--every`` steps of each world's first episode re
 - the command the ants act on (`HiveModel.last_command`: the pooled and refined messages, or the
   hive mind's c_{t-1}; for a recurrent model step 0 is left out, where c_{-1} is zero in every
   world), and, as a baseline, the mean of the active ants' raw observations;
+- for a recurrent model, also the LSTM's cell state of the same step (the memory c_{t-1} is read
+  out of, as the gated tanh of it), which the ants never see;
 - facts about the world, none of which any single ant observes directly (TARGETS);
 - the weight each ant's message got in the pooling (`last_attention`, the mean over heads; for a
   recurrent model this step's pooling, which feeds c_t, one step after the recorded c_{t-1}), with
@@ -27,8 +29,9 @@ whether one that stands there was seen earlier in the episode (`memory_facts`). 
 now cannot tell it; a command that explains it beyond what the non-recurrent commands and the mean
 observation do carries a memory of the barriers.
 
-Prints three markdown tables (the probes, the memory probe, the attention); --jsonl also writes one
-JSON line per checkpoint. HIVE checkpoints with pooling only.
+Prints three markdown tables (the probes, the memory probe, the attention), and for recurrent
+checkpoints a fourth: the same probes of the cell state; --jsonl also writes one JSON line per
+checkpoint. HIVE checkpoints with pooling only.
 """
 
 from __future__ import annotations
@@ -114,7 +117,9 @@ def collect(ckpt: str, worlds: int, seed: int, every: int, compile: bool = True)
     Returns:
         command (N, W), obs_mean (N, D), facts (N, len(TARGETS)), attention, ant_distance,
         pushing and mask (N, A), world (N,), and the memory probe's memory_rows (N,) bool and
-        remembered (N,) (`memory_facts`): one row per world and recorded step.
+        remembered (N,) (`memory_facts`): one row per world and recorded step; for a recurrent
+        model also cell (N, W), the LSTM's cell state that went with the command (the one the
+        step began from, as the command is the hidden state it began from).
     """
     actor, _, trained = load_policy(ckpt)
     if what := lacks_team_command(actor):
@@ -124,10 +129,13 @@ def collect(ckpt: str, worlds: int, seed: int, every: int, compile: bool = True)
     rows: dict[str, list[torch.Tensor]] = {k: [] for k in ("command", "obs_mean", "facts", "attention",
                                                             "ant_distance", "pushing", "mask", "world",
                                                             "memory_rows", "remembered")}
+    if actor.is_recurrent:
+        rows["cell"] = []
     clock = [0]
     last_seen = [torch.empty(0)]
 
     def policy(obs, st):
+        state = actor.hidden_state if actor.is_recurrent else None  # (h_{t-1}, c_{t-1}), None at step 0
         out = act(obs, st)  # sets the actor's last_command and last_attention for this state
         t = clock[0]
         clock[0] += 1
@@ -145,7 +153,8 @@ def collect(ckpt: str, worlds: int, seed: int, every: int, compile: bool = True)
             for k, v in (("command", actor.last_command), ("obs_mean", obs_mean), ("facts", facts),
                          ("attention", actor.last_attention), ("ant_distance", ant_d), ("pushing", pushing),
                          ("mask", mask), ("world", torch.arange(len(keep), device=keep.device)),
-                         ("memory_rows", memory_rows), ("remembered", remembered)):
+                         ("memory_rows", memory_rows), ("remembered", remembered),
+                         *((("cell", state[1][-1]),) if state is not None else ())):
                 v = v[keep].cpu()
                 rows[k].append(v.float() if v.is_floating_point() else v)  # a bf16 command as fp32
         return out
@@ -219,21 +228,22 @@ def attention_stats(weights: torch.Tensor, mask: torch.Tensor, ant_distance: tor
 
 def probe(ckpt: str, worlds: int = 256, seed: int = 5, every: int = 10, compile: bool = True) -> dict:
     """`collect`, then the held-out R^2 per target from the command and from the mean
-    observation (`fit_r2`: fitted on even worlds, scored on odd ones), and `attention_stats`.
+    observation (`fit_r2`: fitted on even worlds, scored on odd ones), and `attention_stats`; for a
+    recurrent model also from the cell state (``r2_cell``, and the memory probe's ``r2_cell``).
     ``command_std_over_obs_mean_std``: the command's std over the samples, averaged over its units,
     over the same of the mean observation (0 for a constant command; not training's command_spread)."""
     r = collect(ckpt, worlds, seed, every, compile)
-    (cmd, cmd_lam), (base, _) = fit_r2(r["command"], r["facts"], r["world"]), fit_r2(r["obs_mean"], r["facts"], r["world"])
+    inputs = ("command", "obs_mean", "cell") if "cell" in r else ("command", "obs_mean")
+    fits = {k: fit_r2(r[k], r["facts"], r["world"]) for k in inputs}
     ratio = r["command"].std(0).mean() / r["obs_mean"].std(0).mean()
     m = r["memory_rows"]
     y = r["remembered"][m, None]
     memory = {"rows": int(m.sum()), "positive": float(y.mean()) if len(y) else math.nan, "gap": GAP,
-              "r2_command": float(fit_r2(r["command"][m], y, r["world"][m])[0][0]) if len(y) else math.nan,
-              "r2_obs_mean": float(fit_r2(r["obs_mean"][m], y, r["world"][m])[0][0]) if len(y) else math.nan}
+              **{f"r2_{k}": float(fit_r2(r[k][m], y, r["world"][m])[0][0]) if len(y) else math.nan for k in inputs}}
     return {"checkpoint": ckpt, "worlds": worlds, "seed": seed, "every": every, "samples": len(r["world"]),
             "command_std_over_obs_mean_std": float(ratio),
-            "r2_command": dict(zip(TARGETS, map(float, cmd))), "r2_obs_mean": dict(zip(TARGETS, map(float, base))),
-            "ridge_command": dict(zip(TARGETS, map(float, cmd_lam))), "memory": memory,
+            **{f"r2_{k}": dict(zip(TARGETS, map(float, fits[k][0]))) for k in inputs},
+            "ridge_command": dict(zip(TARGETS, map(float, fits["command"][1]))), "memory": memory,
             "attention": attention_stats(r["attention"], r["mask"], r["ant_distance"], r["pushing"])}
 
 
@@ -254,6 +264,13 @@ def markdown(rows: list[dict]) -> str:
         a = r["attention"]
         lines.append(f"| `{r['name']}` | {a['entropy']:.3f} | {a['nearest_heaviest']:.3f} ({a['chance']:.3f}) | "
                      f"{a['pushing_weight']:.2f} |")
+    cells = [r for r in rows if "r2_cell" in r]
+    if cells:
+        head = ["recurrent checkpoint"] + [f"{t} R², cell (command)" for t in TARGETS] + ["barrier seen before, cell (command)"]
+        lines += ["", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for r in cells:
+            lines.append("| " + " | ".join([f"`{r['name']}`"] + [f"{r['r2_cell'][t]:.2f} ({r['r2_command'][t]:.2f})" for t in TARGETS]
+                                           + [f"{r['memory']['r2_cell']:.2f} ({r['memory']['r2_command']:.2f})"]) + " |")
     return "\n".join(lines)
 
 

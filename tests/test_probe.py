@@ -148,6 +148,15 @@ def test_collect_leaves_out_the_recurrent_models_zero_first_command(tiny_checkpo
     steps = r["facts"][:, TARGETS.index("time")].mul(40).round()
     assert len(steps) and (steps > 0).all() and set(steps.tolist()) <= {10.0, 20.0, 30.0}
     assert (r["command"].abs().sum(1) > 0).all()  # c_{t-1} after a step is no longer the zero state
+    # the cell state recorded is the one the command was read out of: h = o * tanh(c), o in (0, 1)
+    cell = r["cell"]
+    assert cell.shape == r["command"].shape and (cell.abs().sum(1) > 0).all()
+    assert (r["command"].abs() <= torch.tanh(cell).abs() + 1e-6).all()
+    assert (r["command"] * cell >= 0).all()  # the same sign, unit by unit
+    out = probe(ckpt, worlds=6, seed=5, every=10, compile=False)
+    assert set(out["r2_cell"]) == set(TARGETS) and "r2_cell" in out["memory"]
+    hive = collect(tiny_checkpoint("hive", 3, SIM), worlds=6, seed=5, every=10, compile=False)
+    assert "cell" not in hive  # a non-recurrent model has no cell state
 
 
 def test_probe_refuses_models_without_a_team_command(tiny_checkpoint):
@@ -165,15 +174,18 @@ def test_probe_cli_writes_a_line_per_checkpoint_and_refuses_in_one_sentence(tiny
     hive_ckpt, mlp_ckpt = tiny_checkpoint("hive", 3, SIM), tiny_checkpoint("mlp", 3, SIM)
     out = tmp_path / "probe.jsonl"
     monkeypatch.setattr(sys, "argv", ["command_probe.py", "--worlds", "4", "--no-compile", "--jsonl", str(out),
-                                      f"a={hive_ckpt}", hive_ckpt])
+                                      f"a={hive_ckpt}", hive_ckpt, f"r={tiny_checkpoint('hive-lstm', 3, SIM)}"])
     command_probe.main()
     rows = [json.loads(line) for line in out.read_text().splitlines()]
-    assert [r["name"] for r in rows] == ["a", "latest.pt"]
+    assert [r["name"] for r in rows] == ["a", "latest.pt", "r"]
     r2 = [torch.tensor(list(r["r2_command"].values())) for r in rows]
     assert torch.allclose(r2[0], r2[1], equal_nan=True)  # the same checkpoint probes the same
+    assert ["r2_cell" in r for r in rows] == [False, False, True]
     table = capsys.readouterr().out.splitlines()
     assert table[0].startswith("| checkpoint | goal_distance R² (obs mean) |") and table[2].startswith("| `a` | ")
+    cells = table.index(next(line for line in table if line.startswith("| recurrent checkpoint |")))
+    assert table[cells + 2].startswith("| `r` | ") and cells + 3 == len(table)  # the recurrent checkpoint's row only
     monkeypatch.setattr(sys, "argv", ["command_probe.py", "--worlds", "4", "--no-compile", "--jsonl", str(out), mlp_ckpt])
     with pytest.raises(SystemExit, match="is the joint MLP baseline, which has no team command to probe"):
         command_probe.main()
-    assert len(out.read_text().splitlines()) == 2  # the refusal wrote nothing
+    assert len(out.read_text().splitlines()) == 3  # the refusal wrote nothing
