@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-leaky-lr1e-3-seed2 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2 train-hive-lstm-2ep-cap10-leaky train-hive-lstm-2ep-cap10-plain-lr1e-3 train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2 train-hive-2ep-cap10-leaky-lr1e-3 train-hive-2ep-cap10-leaky-lr1e-3-seed2 train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided eval-references eval-command probe-command train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-leaky-lr1e-3-seed2 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2 train-hive-lstm-2ep-cap10-leaky train-hive-lstm-2ep-cap10-plain-lr1e-3 train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2 train-hive-2ep-cap10-leaky-lr1e-3 train-hive-2ep-cap10-leaky-lr1e-3-seed2 train-hive-2ep-cap10-leaky-lr1e-3-long train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided train-ft-leaky-lr1e-4 eval-references eval-command probe-command train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live table-ablation-live eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -317,6 +317,20 @@ train-hive-2ep-cap10-leaky-lr1e-3-seed2: SEED = 2
 train-hive-2ep-cap10-leaky-lr1e-3-seed2: $(STAMP)
 	$(call train_run,hive-2ep-cap10-leaky-lr1e-3-seed2,--model hive --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
 
+# The first seed carried on past its 2 hours (past the issue's budget), to test what the README
+# named as what might close the non-recurrent gap, far more env-steps: a copy of
+# results/runs/hive-2ep-cap10-leaky-lr1e-3 at its 120 minutes, continued with the same flags (and
+# running average) to 240 minutes; resumable across sessions from results/runs/ (RESULTS.md, "The
+# best recipe without the LSTM past its 2 hours").
+train-hive-2ep-cap10-leaky-lr1e-3-long: ITERS = 24000
+train-hive-2ep-cap10-leaky-lr1e-3-long: PRECISION = --no-bf16
+train-hive-2ep-cap10-leaky-lr1e-3-long: $(STAMP)
+	@if [ ! -f logs/hive-2ep-cap10-leaky-lr1e-3-long/latest.pt ] && [ ! -f results/runs/hive-2ep-cap10-leaky-lr1e-3-long/latest.pt ]; then \
+		mkdir -p logs/hive-2ep-cap10-leaky-lr1e-3-long && cp results/runs/hive-2ep-cap10-leaky-lr1e-3/latest.pt \
+		results/runs/hive-2ep-cap10-leaky-lr1e-3/metrics.jsonl results/runs/hive-2ep-cap10-leaky-lr1e-3/command.txt \
+		logs/hive-2ep-cap10-leaky-lr1e-3-long/ && echo "hive-2ep-cap10-leaky-lr1e-3-long starts from results/runs/hive-2ep-cap10-leaky-lr1e-3"; fi
+	$(call train_run,hive-2ep-cap10-leaky-lr1e-3-long,--model hive --max-std 10.0 --max-minutes 240 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+
 # Second seeds of the pair (--seed 2), each to 20.5M env-steps (iteration 1,250), so that the leaky
 # command's lead over no pooling is measured across two training seeds, not one
 # (RESULTS.md, "Do the ants use the command?").
@@ -444,6 +458,16 @@ train-ft-memory: $(STAMP)
 train-ft-memory-guided: $(STAMP)
 	$(PY) hive.py train --run ft-memory-guided $(FT_FLAGS) --sim.barrier-memory --guide.teacher detour-memory \
 		--guide.learning-rate 1e-4 $$([ -f logs/ft-memory-guided/latest.pt ] && echo --resume)
+
+# The best non-recurrent recipe's final weights (seed 1, at its 120 minutes) fine-tuned for 20
+# minutes with Adam's fixed rate lowered from 1e-3 to 1e-4, the rest of the recipe as it was: whether
+# the fixed rate's noise holds its training success at 0.78 (RESULTS.md, "The best recipe without the
+# LSTM past its 2 hours"; the control is train-hive-2ep-cap10-leaky-lr1e-3-long at equal minutes).
+train-ft-leaky-lr1e-4: $(STAMP)
+	$(PY) hive.py train --run ft-leaky-lr1e-4 --init-from results/runs/hive-2ep-cap10-leaky-lr1e-3/latest.pt \
+		--model hive --max-std 10.0 --width 64 --no-bf16 --plain-command --command-negative-slope 0.01 \
+		--ppo.epochs 2 --ppo.schedule fixed --ppo.learning-rate 1e-4 --ema 0.996 --ants 5 --worlds 512 \
+		--iterations 12000 --seed 3 --max-minutes 20 $$([ -f logs/ft-leaky-lr1e-4/latest.pt ] && echo --resume)
 
 train-mlp: $(STAMP)
 	$(call train_run,mlp,--model mlp)
