@@ -462,7 +462,7 @@ train-ft-memory-guided: $(STAMP)
 # The best non-recurrent recipe's final weights (seed 1, at its 120 minutes) fine-tuned for 20
 # minutes with Adam's fixed rate lowered from 1e-3 to 1e-4, the rest of the recipe as it was: whether
 # the fixed rate's noise holds its training success at 0.78 (RESULTS.md, "The best recipe without the
-# LSTM past its 2 hours"; the control is train-hive-2ep-cap10-leaky-lr1e-3-long at equal minutes).
+# LSTM past its 2 hours"; the control is train-hive-2ep-cap10-leaky-lr1e-3-long after about as many updates).
 train-ft-leaky-lr1e-4: $(STAMP)
 	$(PY) hive.py train --run ft-leaky-lr1e-4 --init-from results/runs/hive-2ep-cap10-leaky-lr1e-3/latest.pt \
 		--model hive --max-std 10.0 --width 64 --no-bf16 --plain-command --command-negative-slope 0.01 \
