@@ -67,6 +67,14 @@ define train_run
 	$(PY) hive.py train --run $(1) $(2) $(RUN_FLAGS) $$([ -f logs/$(1)/latest.pt ] && echo --resume $(RESUME_FLAGS))
 endef
 
+# A run carried on from another's committed checkpoint: $(1) starts as a copy of results/runs/$(2)
+# (weights, optimizer, metrics, commands) unless it has begun already, in logs/ or results/runs/.
+define start_from
+	@if [ ! -f logs/$(1)/latest.pt ] && [ ! -f results/runs/$(1)/latest.pt ]; then \
+		mkdir -p logs/$(1) && cp results/runs/$(2)/latest.pt results/runs/$(2)/metrics.jsonl \
+		results/runs/$(2)/command.txt logs/$(1)/ && echo "$(1) starts from results/runs/$(2)"; fi
+endef
+
 train-hive: $(STAMP)
 	$(call train_run,hive,--model hive)
 
@@ -74,9 +82,7 @@ train-hive: $(STAMP)
 # what more env-steps buy: a copy of results/runs/hive at iteration 2,000, continued to ITERS.
 train-hive-long: ITERS = 4000
 train-hive-long: $(STAMP)
-	@if [ ! -f logs/hive-long/latest.pt ] && [ ! -f results/runs/hive-long/latest.pt ]; then \
-		mkdir -p logs/hive-long && cp results/runs/hive/latest.pt results/runs/hive/metrics.jsonl \
-		results/runs/hive/command.txt logs/hive-long/ && echo "hive-long starts from results/runs/hive"; fi
+	$(call start_from,hive-long,hive)
 	$(call train_run,hive-long,--model hive)
 
 train-hive-lstm: $(STAMP)
@@ -325,10 +331,7 @@ train-hive-2ep-cap10-leaky-lr1e-3-seed2: $(STAMP)
 train-hive-2ep-cap10-leaky-lr1e-3-long: ITERS = 24000
 train-hive-2ep-cap10-leaky-lr1e-3-long: PRECISION = --no-bf16
 train-hive-2ep-cap10-leaky-lr1e-3-long: $(STAMP)
-	@if [ ! -f logs/hive-2ep-cap10-leaky-lr1e-3-long/latest.pt ] && [ ! -f results/runs/hive-2ep-cap10-leaky-lr1e-3-long/latest.pt ]; then \
-		mkdir -p logs/hive-2ep-cap10-leaky-lr1e-3-long && cp results/runs/hive-2ep-cap10-leaky-lr1e-3/latest.pt \
-		results/runs/hive-2ep-cap10-leaky-lr1e-3/metrics.jsonl results/runs/hive-2ep-cap10-leaky-lr1e-3/command.txt \
-		logs/hive-2ep-cap10-leaky-lr1e-3-long/ && echo "hive-2ep-cap10-leaky-lr1e-3-long starts from results/runs/hive-2ep-cap10-leaky-lr1e-3"; fi
+	$(call start_from,hive-2ep-cap10-leaky-lr1e-3-long,hive-2ep-cap10-leaky-lr1e-3)
 	$(call train_run,hive-2ep-cap10-leaky-lr1e-3-long,--model hive --max-std 10.0 --max-minutes 240 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
 
 # Second seeds of the pair (--seed 2), each to 20.5M env-steps (iteration 1,250), so that the leaky
