@@ -281,7 +281,7 @@ train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2: $(STAMP)
 	$(call train_run,hive-lstm-2ep-cap10-leaky-lr1e-3-seed2,--model hive-lstm --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
 
 # A third seed (--seed 3): seeds 1 and 2 lie 12 / 8 points apart (running averages), so one more
-# says which of them is the recipe's usual figure (RESULTS.md, "A third seed of the open hive mind").
+# says where in that spread the recipe falls (RESULTS.md, "A third seed of the open hive mind").
 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed3: ITERS = 12000
 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed3: PRECISION = --no-bf16
 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed3: SEED = 3
