@@ -3,7 +3,7 @@ PY := .venv/bin/python
 STAMP := .venv/.installed
 
 .PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-leaky-lr1e-3-seed2 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed3 train-hive-lstm-2ep-cap10-leaky train-hive-lstm-2ep-cap10-plain-lr1e-3 train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2 train-hive-2ep-cap10-leaky-lr1e-3 train-hive-2ep-cap10-leaky-lr1e-3-seed2 train-hive-2ep-cap10-leaky-lr1e-3-long train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided train-ft-leaky-lr1e-4 eval-references eval-command probe-command train-hive-lstm \
-	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live table-ablation-live eval-actions save-run publish table team-size plots render demo clean
+	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live table-ablation-live table-ablation-leaky eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
 
@@ -573,6 +573,20 @@ ablate-pooling-live-seed%: $(STAMP)
 	$(call train_run,live-mean-seed$*,$(LIVE_FLAGS) --pooling mean)
 	$(call train_run,live-max-seed$*,$(LIVE_FLAGS) --pooling max)
 
+# The pooling ablation with commands the ants use: the leaky fixed-rate recipe whose attention
+# command the teams need (train-hive-2ep-discrete-leaky-lr1e-3 and its -seed2, 0.445 / 0.571 and
+# 0.217 / 0.328 with another level's command; RESULTS.md, "Do the ants use the command?"), with mean
+# and max pooling at the same seed and budget, 1,251 iterations (20.5M env-steps); its attention and
+# no-pooling runs are the two pairs trained before. `make ablate-pooling-leaky-seedN` trains seed N of
+# mean, then max (a pattern rule, so not in .PHONY).
+LEAKY_FLAGS = --model hive $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3
+ablate-pooling-leaky-seed%: ITERS = 1251
+ablate-pooling-leaky-seed%: PRECISION = --no-bf16
+ablate-pooling-leaky-seed%: SEED = $*
+ablate-pooling-leaky-seed%: $(STAMP)
+	$(call train_run,leaky-mean-seed$*,$(LEAKY_FLAGS) --pooling mean)
+	$(call train_run,leaky-max-seed$*,$(LEAKY_FLAGS) --pooling max)
+
 # The live ablation's table and bars (results/ablation-live.md, .json; results/plots/ablation-live.png),
 # every seed of each pooling: attention's first is the plain-command run's model_1250.pt, the others
 # their runs' final weights; five seeds of each.
@@ -583,6 +597,16 @@ LIVE_CKPTS = results/runs/hive-2ep-discrete-plaincmd/model_1250.pt results/runs/
 table-ablation-live: $(STAMP)
 	$(PY) hive.py table --kind pooling --runs $(LIVE_CKPTS) --episodes $(EPISODES) --out results/ablation-live
 	$(PY) hive.py plot --kind table --inputs results/ablation-live.json --out results/plots/ablation-live.png
+
+# The leaky ablation's table and bars (results/ablation-leaky.md, .json; results/plots/ablation-leaky.png):
+# two seeds of each pooling at 20.5M env-steps; attention's first is the 2-hour run's model_1250.pt.
+LEAKY_CKPTS = results/runs/hive-2ep-discrete-leaky-lr1e-3/model_1250.pt \
+	results/runs/hive-2ep-discrete-leaky-lr1e-3-seed2/latest.pt \
+	$(foreach s,1 2,results/runs/leaky-mean-seed$(s)/latest.pt results/runs/leaky-max-seed$(s)/latest.pt) \
+	results/runs/hive-2ep-discrete-leaky-lr1e-3-nopool/latest.pt results/runs/hive-2ep-discrete-leaky-lr1e-3-nopool-seed2/latest.pt
+table-ablation-leaky: $(STAMP)
+	$(PY) hive.py table --kind pooling --runs $(LEAKY_CKPTS) --episodes $(EPISODES) --out results/ablation-leaky
+	$(PY) hive.py plot --kind table --inputs results/ablation-leaky.json --out results/plots/ablation-leaky.png
 
 # The protocol's levels (1000, seed 5) played with other actions than its greedy means
 # (hive.py eval --actions): name:checkpoint:actions:team sizes, one eval per size (a sampled run's
