@@ -681,7 +681,9 @@ PROBE_CKPTS = \
 	lstm-leaky-seed2-final=results/runs/hive-lstm-2ep-cap10-leaky-lr1e-3-seed2/latest.pt \
 	lstm-plain-lr1e-3-final=results/runs/hive-lstm-2ep-cap10-plain-lr1e-3/latest.pt \
 	lstm-plain-lr1e-3-seed2-final=results/runs/hive-lstm-2ep-cap10-plain-lr1e-3-seed2/latest.pt \
-	cap10-leaky-lr1e-3-final=results/runs/hive-2ep-cap10-leaky-lr1e-3/latest.pt
+	cap10-leaky-lr1e-3-final=results/runs/hive-2ep-cap10-leaky-lr1e-3/latest.pt \
+	lstm-leaky-seed3-final=results/runs/hive-lstm-2ep-cap10-leaky-lr1e-3-seed3/latest.pt \
+	cap10-leaky-lr1e-3-seed2-final=results/runs/hive-2ep-cap10-leaky-lr1e-3-seed2/latest.pt
 probe-command: $(STAMP)
 	$(PY) scripts/command_probe.py --jsonl results/command_probe.jsonl $(PROBE_CKPTS) > results/command-probe.md.tmp \
 		&& mv results/command-probe.md.tmp results/command-probe.md || { rm -f results/command-probe.md.tmp; exit 1; }
