@@ -212,6 +212,9 @@ train-hive-2ep-block: $(STAMP)
 
 # The best recipe's flags after the model's (the discrete-action runs below share them).
 DISCRETE_RECIPE = --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epochs 2 --ppo.entropy-coef 0.001
+# The leaky fixed-rate runs' flags (a leaky plain command, Adam's rate fixed at 1e-3) on that recipe:
+# one definition for the leaky pairs and the pooling ablation built on them.
+LEAKY_FLAGS = --model hive $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3
 
 # train-hive-2ep with the original's discrete actions (per ant 4 move amounts x 8 egocentric
 # angles and 5 turns, three categoricals: --action-dist discrete, nets.distribution.AntCategorical)
@@ -252,7 +255,7 @@ train-hive-2ep-discrete-leaky: $(STAMP)
 train-hive-2ep-discrete-leaky-lr1e-3: ITERS = 12000
 train-hive-2ep-discrete-leaky-lr1e-3: PRECISION = --no-bf16
 train-hive-2ep-discrete-leaky-lr1e-3: $(STAMP)
-	$(call train_run,hive-2ep-discrete-leaky-lr1e-3,--model hive $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+	$(call train_run,hive-2ep-discrete-leaky-lr1e-3,$(LEAKY_FLAGS))
 
 # Its control: the same recipe with no pooling (each ant's refine its own, no team command), so that
 # the leaky fixed-rate run's command is tested against no communication at one learning rate; run
@@ -260,7 +263,7 @@ train-hive-2ep-discrete-leaky-lr1e-3: $(STAMP)
 train-hive-2ep-discrete-leaky-lr1e-3-nopool: ITERS = 12000
 train-hive-2ep-discrete-leaky-lr1e-3-nopool: PRECISION = --no-bf16
 train-hive-2ep-discrete-leaky-lr1e-3-nopool: $(STAMP)
-	$(call train_run,hive-2ep-discrete-leaky-lr1e-3-nopool,--model hive --pooling none $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+	$(call train_run,hive-2ep-discrete-leaky-lr1e-3-nopool,$(LEAKY_FLAGS) --pooling none)
 
 # Does a fixed rate keep the recurrent hive mind open? train-hive-lstm-2ep-cap10 (the recurrent
 # model that met the paper's targets with a shut hive mind: its LSTM's output to the ants below 1e-7)
@@ -349,13 +352,13 @@ train-hive-2ep-discrete-leaky-lr1e-3-seed2: ITERS = 1251
 train-hive-2ep-discrete-leaky-lr1e-3-seed2: PRECISION = --no-bf16
 train-hive-2ep-discrete-leaky-lr1e-3-seed2: SEED = 2
 train-hive-2ep-discrete-leaky-lr1e-3-seed2: $(STAMP)
-	$(call train_run,hive-2ep-discrete-leaky-lr1e-3-seed2,--model hive $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+	$(call train_run,hive-2ep-discrete-leaky-lr1e-3-seed2,$(LEAKY_FLAGS))
 
 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2: ITERS = 1251
 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2: PRECISION = --no-bf16
 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2: SEED = 2
 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2: $(STAMP)
-	$(call train_run,hive-2ep-discrete-leaky-lr1e-3-nopool-seed2,--model hive --pooling none $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+	$(call train_run,hive-2ep-discrete-leaky-lr1e-3-nopool-seed2,$(LEAKY_FLAGS) --pooling none)
 
 # The best recipe from scratch with the team's memory of the barriers it has seen in each ant's
 # observation (--sim.barrier-memory, 5 numbers per barrier slot) and a command that cannot die
@@ -579,7 +582,6 @@ ablate-pooling-live-seed%: $(STAMP)
 # and max pooling at the same seed and budget, 1,251 iterations (20.5M env-steps); its attention and
 # no-pooling runs are the two pairs trained before. `make ablate-pooling-leaky-seedN` trains seed N of
 # mean, then max (a pattern rule, so not in .PHONY).
-LEAKY_FLAGS = --model hive $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3
 ablate-pooling-leaky-seed%: ITERS = 1251
 ablate-pooling-leaky-seed%: PRECISION = --no-bf16
 ablate-pooling-leaky-seed%: SEED = $*
