@@ -2,7 +2,7 @@
 PY := .venv/bin/python
 STAMP := .venv/.installed
 
-.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-leaky-lr1e-3-seed2 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed3 train-hive-lstm-2ep-cap10-leaky train-hive-lstm-2ep-cap10-plain-lr1e-3 train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2 train-hive-2ep-cap10-leaky-lr1e-3 train-hive-2ep-cap10-leaky-lr1e-3-seed2 train-hive-2ep-cap10-leaky-lr1e-3-long train-hive-2ep-cap10-leaky-lr1e-3-memory train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided train-ft-leaky-lr1e-4 eval-references eval-command probe-command train-hive-lstm \
+.PHONY: setup test test-slow test-learning bench bench-table bench-train train train-hive train-hive-long train-hive-2h train-hive-2ep train-hive-2ep-2h train-hive-anneal train-hive-lstm-2h train-hive-lstm-2ep train-hive-lstm-2ep-cap10 train-hive-2ep-cap10 train-hive-2ep-path train-hive-2ep-w128 train-hive-2ep-lr1e-3 train-hive-2ep-g995 train-hive-2ep-lidar20 train-hive-2ep-block train-hive-2ep-discrete train-hive-2ep-discrete-plaincmd train-hive-2ep-discrete-leaky train-hive-2ep-discrete-leaky-lr1e-3 train-hive-2ep-discrete-leaky-lr1e-3-nopool train-hive-2ep-discrete-leaky-lr1e-3-seed2 train-hive-2ep-discrete-leaky-lr1e-3-nopool-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed3 train-hive-lstm-2ep-cap10-leaky train-hive-lstm-2ep-cap10-plain-lr1e-3 train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2 train-hive-2ep-cap10-leaky-lr1e-3 train-hive-2ep-cap10-leaky-lr1e-3-seed2 train-hive-2ep-cap10-leaky-lr1e-3-long train-hive-2ep-cap10-leaky-lr1e-3-memory train-hive-2ep-cap10-leaky-lr1e-3-memory-seed2 train-hive-2ep-discrete-memory train-hive-lstm-2ep-discrete train-hive-2ep-discrete-nopool train-hive-2ep-discrete-seed2 train-hive-2ep-discrete-nopool-seed2 train-mlp-2ep-discrete train-mlp-2ep train-mlp-2ep-lr1e-3 train-hive-2ep-discrete-guided train-ft-guided train-ft-guided-move train-ft-control train-ft-memory train-ft-memory-guided train-ft-leaky-lr1e-4 eval-references eval-command probe-command train-hive-lstm \
 	train-mlp train-hive-maxstd train-hive-lstm-maxstd train-hive-gamma train-hive-batch train-mlp-nocurriculum train-hive-path train-hive-block ablate-pooling ablate-pooling-seed2 ablate-pooling-live table-ablation-live table-ablation-leaky eval-actions save-run publish table team-size plots render demo clean
 
 setup: $(STAMP)
@@ -335,6 +335,14 @@ train-hive-2ep-cap10-leaky-lr1e-3-memory: ITERS = 12000
 train-hive-2ep-cap10-leaky-lr1e-3-memory: PRECISION = --no-bf16
 train-hive-2ep-cap10-leaky-lr1e-3-memory: $(STAMP)
 	$(call train_run,hive-2ep-cap10-leaky-lr1e-3-memory,--model hive --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3 --sim.barrier-memory)
+
+# Its second seed (--seed 2), not run yet: is the memory's gain the recipe's or the seed's? Resumable across
+# sessions from results/runs/ (RESULTS.md, "The best recipe with the team's memory of the barriers").
+train-hive-2ep-cap10-leaky-lr1e-3-memory-seed2: ITERS = 12000
+train-hive-2ep-cap10-leaky-lr1e-3-memory-seed2: PRECISION = --no-bf16
+train-hive-2ep-cap10-leaky-lr1e-3-memory-seed2: SEED = 2
+train-hive-2ep-cap10-leaky-lr1e-3-memory-seed2: $(STAMP)
+	$(call train_run,hive-2ep-cap10-leaky-lr1e-3-memory-seed2,--model hive --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3 --sim.barrier-memory)
 
 # Its second seed (--seed 2): the first made the best non-recurrent running average inside the 2
 # hours, so a second says whether that comes with the recipe or the seed (RESULTS.md, "The best
