@@ -215,6 +215,9 @@ DISCRETE_RECIPE = --action-dist discrete --max-minutes 120 --ema 0.996 --ppo.epo
 # The leaky fixed-rate runs' flags (a leaky plain command, Adam's rate fixed at 1e-3) on that recipe:
 # one definition for the leaky pairs and the pooling ablation built on them.
 LEAKY_FLAGS = --model hive $(DISCRETE_RECIPE) --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3
+# The best recurrent recipe's flags (Gaussian actions, std capped at 10, a leaky plain command,
+# Adam's rate fixed at 1e-3), shared by its recurrent seeds and its non-recurrent runs.
+CAP10_LEAKY_FLAGS = --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3
 
 # train-hive-2ep with the original's discrete actions (per ant 4 move amounts x 8 egocentric
 # angles and 5 turns, three categoricals: --action-dist discrete, nets.distribution.AntCategorical)
@@ -272,7 +275,7 @@ train-hive-2ep-discrete-leaky-lr1e-3-nopool: $(STAMP)
 train-hive-lstm-2ep-cap10-leaky-lr1e-3: ITERS = 12000
 train-hive-lstm-2ep-cap10-leaky-lr1e-3: PRECISION = --no-bf16
 train-hive-lstm-2ep-cap10-leaky-lr1e-3: $(STAMP)
-	$(call train_run,hive-lstm-2ep-cap10-leaky-lr1e-3,--model hive-lstm --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+	$(call train_run,hive-lstm-2ep-cap10-leaky-lr1e-3,--model hive-lstm $(CAP10_LEAKY_FLAGS))
 
 # Its second seed (--seed 2), for the seed spread of the recurrent model with its hive mind open
 # (RESULTS.md, "The recurrent hive mind kept open for 2 hours"); resumable across sessions from
@@ -281,7 +284,7 @@ train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2: ITERS = 12000
 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2: PRECISION = --no-bf16
 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2: SEED = 2
 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed2: $(STAMP)
-	$(call train_run,hive-lstm-2ep-cap10-leaky-lr1e-3-seed2,--model hive-lstm --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+	$(call train_run,hive-lstm-2ep-cap10-leaky-lr1e-3-seed2,--model hive-lstm $(CAP10_LEAKY_FLAGS))
 
 # A third seed (--seed 3): seeds 1 and 2 lie 12 / 8 points apart (running averages), so one more
 # says where in that spread the recipe falls (RESULTS.md, "A third seed of the open hive mind").
@@ -289,7 +292,7 @@ train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed3: ITERS = 12000
 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed3: PRECISION = --no-bf16
 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed3: SEED = 3
 train-hive-lstm-2ep-cap10-leaky-lr1e-3-seed3: $(STAMP)
-	$(call train_run,hive-lstm-2ep-cap10-leaky-lr1e-3-seed3,--model hive-lstm --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+	$(call train_run,hive-lstm-2ep-cap10-leaky-lr1e-3-seed3,--model hive-lstm $(CAP10_LEAKY_FLAGS))
 
 # The ablation of the two changes that opened the recurrent hive mind, one at a time: the leaky
 # plain command with rsl-rl's adapted rate (no fixed rate), and the fixed rate of 1e-3 with a
@@ -323,7 +326,7 @@ train-hive-lstm-2ep-cap10-plain-lr1e-3-seed2: $(STAMP)
 train-hive-2ep-cap10-leaky-lr1e-3: ITERS = 12000
 train-hive-2ep-cap10-leaky-lr1e-3: PRECISION = --no-bf16
 train-hive-2ep-cap10-leaky-lr1e-3: $(STAMP)
-	$(call train_run,hive-2ep-cap10-leaky-lr1e-3,--model hive --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+	$(call train_run,hive-2ep-cap10-leaky-lr1e-3,--model hive $(CAP10_LEAKY_FLAGS))
 
 # The best non-recurrent recipe (train-hive-2ep-cap10-leaky-lr1e-3) from scratch with the team's
 # memory of the barriers it has seen in each ant's observation (--sim.barrier-memory): the memory
@@ -334,7 +337,7 @@ train-hive-2ep-cap10-leaky-lr1e-3: $(STAMP)
 train-hive-2ep-cap10-leaky-lr1e-3-memory: ITERS = 12000
 train-hive-2ep-cap10-leaky-lr1e-3-memory: PRECISION = --no-bf16
 train-hive-2ep-cap10-leaky-lr1e-3-memory: $(STAMP)
-	$(call train_run,hive-2ep-cap10-leaky-lr1e-3-memory,--model hive --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3 --sim.barrier-memory)
+	$(call train_run,hive-2ep-cap10-leaky-lr1e-3-memory,--model hive $(CAP10_LEAKY_FLAGS) --sim.barrier-memory)
 
 # Its second seed (--seed 2), not run yet: is the memory's gain the recipe's or the seed's? Resumable across
 # sessions from results/runs/ (RESULTS.md, "The best recipe with the team's memory of the barriers").
@@ -342,7 +345,7 @@ train-hive-2ep-cap10-leaky-lr1e-3-memory-seed2: ITERS = 12000
 train-hive-2ep-cap10-leaky-lr1e-3-memory-seed2: PRECISION = --no-bf16
 train-hive-2ep-cap10-leaky-lr1e-3-memory-seed2: SEED = 2
 train-hive-2ep-cap10-leaky-lr1e-3-memory-seed2: $(STAMP)
-	$(call train_run,hive-2ep-cap10-leaky-lr1e-3-memory-seed2,--model hive --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3 --sim.barrier-memory)
+	$(call train_run,hive-2ep-cap10-leaky-lr1e-3-memory-seed2,--model hive $(CAP10_LEAKY_FLAGS) --sim.barrier-memory)
 
 # Its second seed (--seed 2): the first made the best non-recurrent running average inside the 2
 # hours, so a second says whether that comes with the recipe or the seed (RESULTS.md, "The best
@@ -351,7 +354,7 @@ train-hive-2ep-cap10-leaky-lr1e-3-seed2: ITERS = 12000
 train-hive-2ep-cap10-leaky-lr1e-3-seed2: PRECISION = --no-bf16
 train-hive-2ep-cap10-leaky-lr1e-3-seed2: SEED = 2
 train-hive-2ep-cap10-leaky-lr1e-3-seed2: $(STAMP)
-	$(call train_run,hive-2ep-cap10-leaky-lr1e-3-seed2,--model hive --max-std 10.0 --max-minutes 120 --ema 0.996 --ppo.epochs 2 --plain-command --command-negative-slope 0.01 --ppo.schedule fixed --ppo.learning-rate 1e-3)
+	$(call train_run,hive-2ep-cap10-leaky-lr1e-3-seed2,--model hive $(CAP10_LEAKY_FLAGS))
 
 # The first seed carried on past its 2 hours (past the issue's budget), to test what the README
 # named as what might close the non-recurrent gap, far more env-steps: a copy of
